@@ -18,11 +18,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from controller.errors import ControllerError
-from controller.model.euler import pose_from_pdl
-from controller.motion import EntryState, MotionQueue, Termination, TermType
-from interpreter.ports import (
+from vrc.controller.errors import ControllerError
+from vrc.controller.model.euler import pose_from_pdl
+from vrc.controller.motion import EntryState, MotionQueue, Termination, TermType
+from vrc.interpreter.ports import (
     HandAction,
     Interpolation,
     MotionProgress,
@@ -31,14 +30,14 @@ from interpreter.ports import (
     MoveRequest,
     MoveTarget,
 )
-from interpreter.values import JointPos, Position, Vector
-from planner.cartesian import plan_cartesian
-from planner.errors import PlannerError
-from planner.joint import plan_ptp
-from planner.laws import MotionLaw
-from planner.request import Fly, FlyType, Move, OrientationType, Override, SpeedOption
-from planner.request import Interpolation as PlanInterp
-from planner.segment import JointState
+from vrc.interpreter.values import JointPos, Position, Vector
+from vrc.planner.cartesian import plan_cartesian
+from vrc.planner.errors import PlannerError
+from vrc.planner.joint import plan_ptp
+from vrc.planner.laws import MotionLaw
+from vrc.planner.request import Fly, FlyType, Move, OrientationType, Override, SpeedOption
+from vrc.planner.request import Interpolation as PlanInterp
+from vrc.planner.segment import JointState
 
 __all__ = ["ArmAdapter", "HandState", "pose_of_position"]
 

@@ -1,6 +1,6 @@
 """The `vrc` command line.
 
-Each sub-command lives in its own module under :mod:`controller.commands` with ``HELP`` (one
+Each sub-command lives in its own module under :mod:`vrc.controller.commands` with ``HELP`` (one
 line), ``configure(parser)`` and ``execute(args) -> int``. Exit codes (shared/DESIGN.md): 0 ok,
 1 program error, 2 usage or input-file error, 3 fault. No user input produces a traceback.
 """
@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from controller.errors import ControllerError, ProgramError
+from vrc.controller.errors import ControllerError, ProgramError
 
 EXIT_OK = 0
 EXIT_PROGRAM_ERROR = 1
@@ -26,9 +26,9 @@ def _load_commands() -> dict[str, object]:
     modules = {}
     for name in COMMANDS:
         try:
-            modules[name] = importlib.import_module(f"controller.commands.{name}")
+            modules[name] = importlib.import_module(f"vrc.controller.commands.{name}")
         except ModuleNotFoundError as exc:  # a sub-command not built yet is simply absent
-            if exc.name != f"controller.commands.{name}":
+            if exc.name != f"vrc.controller.commands.{name}":
                 raise
     return modules
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from controller.io_scenario import PortKind, Signal
+from vrc.controller.io_scenario import PortKind, Signal
 
 __all__ = ["IoChange", "IoImage"]
 

@@ -38,7 +38,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from controller.errors import UsageError
+from vrc.controller.errors import UsageError
 
 __all__ = ["HandSpec", "IoEngine", "IoEvent", "IoRule", "IoScenario", "PortKind", "Signal",
            "load_scenario", "parse_scenario", "parse_signal"]

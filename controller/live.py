@@ -16,11 +16,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from controller.master import CanopenMaster, MasterConfig, MasterState
-from controller.servo import ControlLaw, JointReference, ServoError, SetpointKind
-from controller.sim import BusProfile, ServoSim
-from drives import DriveSystem
+from vrc.controller.master import CanopenMaster, MasterConfig, MasterState
+from vrc.controller.servo import ControlLaw, JointReference, ServoError, SetpointKind
+from vrc.controller.sim import BusProfile, ServoSim
+from vrc.drives import DriveSystem
 
 __all__ = ["LiveServo", "parse_bus"]
 

@@ -21,8 +21,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
-
-from controller.timescale import PathClock
+from vrc.controller.timescale import PathClock
 
 __all__ = ["Entry", "EntryState", "MotionQueue", "Reference", "TermType", "Termination"]
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from controller.errors import ProgramError, UsageError
-from interpreter.api import check_source, read_source
-from interpreter.errors import PdlError, Severity, render
-from interpreter.runtime import Runtime
+from vrc.controller.errors import ProgramError, UsageError
+from vrc.interpreter.api import check_source, read_source
+from vrc.interpreter.errors import PdlError, Severity, render
+from vrc.interpreter.runtime import Runtime
 
 __all__ = ["load_program"]
 
@@ -44,7 +44,7 @@ def load_program(path: Path, vars_file: Path | None, arm, io,
     name = program.name
     if vars_file is not None:
         try:
-            from interpreter.varfile import load_varfile
+            from vrc.interpreter.varfile import load_varfile
         except ImportError:  # pragma: no cover - the variable file module is part of issue 3
             raise UsageError("variable files are not supported by this interpreter") from None
         try:

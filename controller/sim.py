@@ -22,9 +22,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-
-from controller.master import CanopenMaster, CycleFeedback, Fault, MasterConfig, MasterState
-from controller.servo import (
+from vrc.controller.master import CanopenMaster, CycleFeedback, Fault, MasterConfig, MasterState
+from vrc.controller.servo import (
     ControlLaw,
     ErrorStats,
     JointReference,
@@ -34,9 +33,9 @@ from controller.servo import (
     SetpointKind,
     make_law,
 )
-from controller.servo.delay import predict_state
-from drives import AxisParams, DriveSystem, LockstepBus
-from drives.timing import BusTiming
+from vrc.controller.servo.delay import predict_state
+from vrc.drives import AxisParams, DriveSystem, LockstepBus
+from vrc.drives.timing import BusTiming
 
 _channels = itertools.count()
 
@@ -320,8 +319,8 @@ def _sample_many(reference: object, t: np.ndarray) -> tuple[np.ndarray, ...]:
 def reference_scenario(robot: object, fraction: float = 0.7) -> object:
     """The reference joint trajectory of the servo tests and benches: every axis out and back at
     ``fraction`` of its velocity and acceleration limits (see
-    :func:`controller.servo.exercise_trajectory`)."""
-    from controller.servo import exercise_trajectory
+    :func:`vrc.controller.servo.exercise_trajectory`)."""
+    from vrc.controller.servo import exercise_trajectory
 
     return exercise_trajectory(robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, fraction)
 

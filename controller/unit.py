@@ -26,20 +26,19 @@ from enum import Enum
 from pathlib import Path
 
 import numpy as np
-
-from controller.arm_port import ArmAdapter
-from controller.errors import UsageError
-from controller.io_image import IoImage
-from controller.io_scenario import IoEngine, IoScenario, PortKind, Signal, load_scenario
-from controller.master import MasterState
-from controller.model import DEFAULT_ROBOT, load_robot
-from controller.model.euler import matrix_to_zyz
-from controller.motion import JOINT_TOLERANCE, MotionQueue
-from controller.servo import ControlLaw, JointReference, ServoError
-from controller.sim import ServoSim
-from controller.trace import TraceRow, TraceWriter
-from interpreter.ports import HandAction
-from planner.blend import join
+from vrc.controller.arm_port import ArmAdapter
+from vrc.controller.errors import UsageError
+from vrc.controller.io_image import IoImage
+from vrc.controller.io_scenario import IoEngine, IoScenario, PortKind, Signal, load_scenario
+from vrc.controller.master import MasterState
+from vrc.controller.model import DEFAULT_ROBOT, load_robot
+from vrc.controller.model.euler import matrix_to_zyz
+from vrc.controller.motion import JOINT_TOLERANCE, MotionQueue
+from vrc.controller.servo import ControlLaw, JointReference, ServoError
+from vrc.controller.sim import ServoSim
+from vrc.controller.trace import TraceRow, TraceWriter
+from vrc.interpreter.ports import HandAction
+from vrc.planner.blend import join
 
 __all__ = ["ControlUnit", "ExitCode", "InjectKind", "Injection", "RunOptions", "RunSummary",
            "UnitState"]
@@ -251,7 +250,7 @@ class ControlUnit:
         """The servo layer on the configured bus: lock-step (default) or a live interface."""
         if self.options.bus == "lockstep":
             return ServoSim(self.robot, self.law, plant=self.plant)
-        from controller.live import LiveServo, parse_bus
+        from vrc.controller.live import LiveServo, parse_bus
 
         try:
             interface, channel = parse_bus(self.options.bus)
@@ -337,8 +336,8 @@ class ControlUnit:
         """A runtime with an empty program, for statements typed on the pendant."""
         if self.runtime is not None:
             return
-        from interpreter.parser import parse
-        from interpreter.runtime import Runtime
+        from vrc.interpreter.parser import parse
+        from vrc.interpreter.runtime import Runtime
 
         self.runtime = Runtime(self.arm, self.io)
         self.runtime.on_write = self._on_write
@@ -348,7 +347,7 @@ class ControlUnit:
 
     def load(self, program: Path, vars_file: Path | None = None) -> None:
         """Parse, check and load a program (and its variable file); activate it."""
-        from controller.programs import load_program
+        from vrc.controller.programs import load_program
 
         self.runtime, self.program_name, self.sources = load_program(
             program, vars_file, self.arm, self.io, self._on_write, self._on_cycle)
@@ -412,7 +411,7 @@ class ControlUnit:
             self.runtime.sysvars["$ARM_OVR"] = round(percent)
 
     def _inject(self, t: float) -> None:
-        from drives.cia402 import EmcyCode
+        from vrc.drives.cia402 import EmcyCode
 
         while self._injections and self._injections[0].at <= t + 1e-12:
             j = self._injections.pop(0)
@@ -565,7 +564,7 @@ class ControlUnit:
 
     def render_error(self, exc) -> str:
         """`file:line:col: error: …` with the source line and a caret (PdlError)."""
-        from interpreter.errors import PdlError, render
+        from vrc.interpreter.errors import PdlError, render
 
         if isinstance(exc, PdlError):
             span = getattr(exc, "span", None)

@@ -4,12 +4,19 @@
 Public API: see ``drives/API.md``.
 """
 
-from drives.axis import AxisParams, Scaling
-from drives.bus import CycleStats, LockstepBus, LockstepChannel
-from drives.errors import BusLoadError, ConfigurationError, DriveError
-from drives.plant import ArmDynamics, Plant
-from drives.system import DriveSystem, PlantState
-from drives.timing import BusLoadWarning, BusTiming, FrameSpec, check_cycle, cycle_load, servo_cycle
+from vrc.drives.axis import AxisParams, Scaling
+from vrc.drives.bus import CycleStats, LockstepBus, LockstepChannel
+from vrc.drives.errors import BusLoadError, ConfigurationError, DriveError
+from vrc.drives.plant import ArmDynamics, Plant
+from vrc.drives.system import DriveSystem, PlantState
+from vrc.drives.timing import (
+    BusLoadWarning,
+    BusTiming,
+    FrameSpec,
+    check_cycle,
+    cycle_load,
+    servo_cycle,
+)
 
 __all__ = [
     "ArmDynamics",

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-
-from drives.errors import ConfigurationError
+from vrc.drives.errors import ConfigurationError
 
 I32_MAX = 2**31 - 1
 

@@ -16,12 +16,11 @@ from dataclasses import dataclass
 
 import can
 import numpy as np
-
-from drives.axis import AxisParams
-from drives.bus import LockstepBus
-from drives.cia402 import OpMode
-from drives.plant import ArmDynamics
-from drives.system import DriveSystem
+from vrc.drives.axis import AxisParams
+from vrc.drives.bus import LockstepBus
+from vrc.drives.cia402 import OpMode
+from vrc.drives.plant import ArmDynamics
+from vrc.drives.system import DriveSystem
 
 _ids = itertools.count()
 _SDO = struct.Struct("<BHB")

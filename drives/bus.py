@@ -20,9 +20,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
-
-from drives.cia402 import COB_SYNC
-from drives.timing import BusTiming, FrameSpec, frame_bits, frame_time
+from vrc.drives.cia402 import COB_SYNC
+from vrc.drives.timing import BusTiming, FrameSpec, frame_bits, frame_time
 
 Listener = Callable[[can.Message], Any]
 

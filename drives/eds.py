@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import canopen
-
-from drives.cia402 import PDO_NOT_VALID, OpMode, supported_modes_bits
+from vrc.drives.cia402 import PDO_NOT_VALID, OpMode, supported_modes_bits
 
 EDS_PATH = Path(__file__).with_name("cia402_servo.eds")
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from drives.axis import AxisParams
-from drives.cia402 import OpMode
+from vrc.drives.axis import AxisParams
+from vrc.drives.cia402 import OpMode
 
 CSP, CSV, CST = int(OpMode.CSP), int(OpMode.CSV), int(OpMode.CST)
 # per-axis loop code

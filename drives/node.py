@@ -9,8 +9,8 @@ import math
 import struct
 from typing import TYPE_CHECKING
 
-from drives.axis import AxisParams
-from drives.cia402 import (
+from vrc.drives.axis import AxisParams
+from vrc.drives.cia402 import (
     PDO_NOT_VALID,
     POWERED_STATES,
     STATE_BITS,
@@ -26,13 +26,13 @@ from drives.cia402 import (
     decode_command,
     error_register_for,
 )
-from drives.eds import SUPPORTED_MODES, load_od
-from drives.errors import ConfigurationError
-from drives.pdo import DUMMY_INDICES, FORMATS, SIZES, Pdo, compile_pdo, decode_entry, pdo_index
-from drives.sdo import SdoAbort, SdoServer
+from vrc.drives.eds import SUPPORTED_MODES, load_od
+from vrc.drives.errors import ConfigurationError
+from vrc.drives.pdo import DUMMY_INDICES, FORMATS, SIZES, Pdo, compile_pdo, decode_entry, pdo_index
+from vrc.drives.sdo import SdoAbort, SdoServer
 
 if TYPE_CHECKING:
-    from drives.system import DriveSystem
+    from vrc.drives.system import DriveSystem
 
 A = SdoAbortCode
 _EMCY = struct.Struct("<HB5s")

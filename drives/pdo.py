@@ -10,7 +10,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from drives.cia402 import PDO_NOT_VALID
+from vrc.drives.cia402 import PDO_NOT_VALID
 
 # CiA 301 data type → struct format
 FORMATS = {0x1: "?", 0x2: "b", 0x3: "h", 0x4: "i", 0x5: "B", 0x6: "H", 0x7: "I"}

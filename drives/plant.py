@@ -13,8 +13,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-
-from drives.errors import ConfigurationError
+from vrc.drives.errors import ConfigurationError
 
 
 class ArmDynamics(Protocol):

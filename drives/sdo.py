@@ -10,8 +10,8 @@ from __future__ import annotations
 import struct
 from typing import Protocol
 
-from drives.cia402 import SdoAbortCode
-from drives.errors import DriveError
+from vrc.drives.cia402 import SdoAbortCode
+from vrc.drives.errors import DriveError
 
 _HDR = struct.Struct("<BHB")
 _ABORT = struct.Struct("<BHBI")

@@ -8,10 +8,9 @@ from dataclasses import dataclass
 
 import can
 import numpy as np
-
-from drives.axis import AxisParams, Scaling
-from drives.bus import LockstepBus
-from drives.cia402 import (
+from vrc.drives.axis import AxisParams, Scaling
+from vrc.drives.bus import LockstepBus
+from vrc.drives.cia402 import (
     COB_NMT,
     EmcyCode,
     NmtState,
@@ -20,12 +19,12 @@ from drives.cia402 import (
     cob_sdo_rx,
     cob_sdo_tx,
 )
-from drives.errors import ConfigurationError
-from drives.motor import OFF, RUN_CSP, STOP, ServoLoops
-from drives.node import _SUPPORTED, DriveNode
-from drives.pdo import Pdo
-from drives.plant import ArmDynamics, Plant
-from drives.timing import FrameSpec
+from vrc.drives.errors import ConfigurationError
+from vrc.drives.motor import OFF, RUN_CSP, STOP, ServoLoops
+from vrc.drives.node import _SUPPORTED, DriveNode
+from vrc.drives.pdo import Pdo
+from vrc.drives.plant import ArmDynamics, Plant
+from vrc.drives.timing import FrameSpec
 
 _OP = NmtState.OPERATIONAL
 

@@ -13,7 +13,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from drives.errors import BusLoadError, ConfigurationError
+from vrc.drives.errors import BusLoadError, ConfigurationError
 
 WARN_LOAD = 0.70
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)

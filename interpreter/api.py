@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from interpreter import ast as A
-from interpreter.checker import check
-from interpreter.errors import Diagnostic, PdlError
-from interpreter.parser import parse
+from vrc.interpreter import ast as A
+from vrc.interpreter.checker import check
+from vrc.interpreter.errors import Diagnostic, PdlError
+from vrc.interpreter.parser import parse
 
 
 def read_source(path: str | Path) -> str:

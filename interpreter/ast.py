@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from interpreter.errors import Span
+from vrc.interpreter.errors import Span
 
 # ------------------------------------------------------------------ expressions
 

@@ -12,9 +12,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from interpreter.ports import MotionRejected
-from interpreter.sysvars import VType
-from interpreter.values import JointPos, Position, Vector
+from vrc.interpreter.ports import MotionRejected
+from vrc.interpreter.sysvars import VType
+from vrc.interpreter.values import JointPos, Position, Vector
 
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 from pathlib import PurePath
 
-from interpreter import ast as A
-from interpreter.builtins import BUILTINS, SPECIAL
-from interpreter.errors import Diagnostic, Severity, Span
-from interpreter.names import NameKind, field_names, is_predefined
-from interpreter.sysvars import CONSTANTS, PORTS, SYSVARS, TIMER, VType
+from vrc.interpreter import ast as A
+from vrc.interpreter.builtins import BUILTINS, SPECIAL
+from vrc.interpreter.errors import Diagnostic, Severity, Span
+from vrc.interpreter.names import NameKind, field_names, is_predefined
+from vrc.interpreter.sysvars import CONSTANTS, PORTS, SYSVARS, TIMER, VType
 
 T = VType
 _NUM = (T.INTEGER, T.REAL)

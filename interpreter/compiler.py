@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 
-from interpreter import ast as A
-from interpreter.builtins import BUILTINS, BuiltinError, BuiltinUnsupported
-from interpreter.errors import Frame as StackFrame
-from interpreter.errors import PdlRuntimeError, PdlUnsupportedError, Span
-from interpreter.names import NameKind, is_predefined
-from interpreter.ports import (
+from vrc.interpreter import ast as A
+from vrc.interpreter.builtins import BUILTINS, BuiltinError, BuiltinUnsupported
+from vrc.interpreter.errors import Frame as StackFrame
+from vrc.interpreter.errors import PdlRuntimeError, PdlUnsupportedError, Span
+from vrc.interpreter.names import NameKind, is_predefined
+from vrc.interpreter.ports import (
     ConditionHook,
     HandAction,
     Interpolation,
@@ -26,8 +26,8 @@ from interpreter.ports import (
     MoveRequest,
     MoveTarget,
 )
-from interpreter.sysvars import CONSTANTS, ENUM_NAME, LUN_CRT, LUN_TP, PORTS, SYSVARS, TIMER
-from interpreter.values import (
+from vrc.interpreter.sysvars import CONSTANTS, ENUM_NAME, LUN_CRT, LUN_TP, PORTS, SYSVARS, TIMER
+from vrc.interpreter.values import (
     UNINIT,
     JointPos,
     PdlArray,
@@ -732,7 +732,7 @@ class _Compiler:
         nodisable, span = s.nodisable, s.span
         has_other = any(k is A.EventKind.OTHER for k, *_ in whens)
 
-        from interpreter.runtime import CondState
+        from vrc.interpreter.runtime import CondState
 
         def define(fr):
             n = _int_of(number(fr), span)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from interpreter.errors import (
+from vrc.interpreter.errors import (
     Diagnostic,
     PdlCheckError,
     PdlError,
@@ -68,10 +68,10 @@ class StatementHandle:
 
 def start_statement(rt, text: str, program_name: str) -> StatementHandle:
     """Parse, check and compile ``text`` for ``rt`` (see ``Runtime.execute_statement``)."""
-    from interpreter.checker import check
-    from interpreter.compiler import _Compiler, _ExitCycle, _Return, _Scope
-    from interpreter.parser import parse_statement
-    from interpreter.runtime import ProgramRun
+    from vrc.interpreter.checker import check
+    from vrc.interpreter.compiler import _Compiler, _ExitCycle, _Return, _Scope
+    from vrc.interpreter.parser import parse_statement
+    from vrc.interpreter.runtime import ProgramRun
 
     key = program_name.upper()
     handle = StatementHandle(text, key)

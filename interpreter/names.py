@@ -20,7 +20,7 @@ class NameKind(Enum):
 @lru_cache(maxsize=1)
 def predefined() -> dict[NameKind, frozenset[str]]:
     """The published predefined names by kind (upper case)."""
-    text = resources.files("interpreter").joinpath("predefined_names.txt").read_text("utf-8")
+    text = resources.files("vrc.interpreter").joinpath("predefined_names.txt").read_text("utf-8")
     sections = {"sysvars": NameKind.SYSVAR, "builtins": NameKind.BUILTIN,
                 "constants": NameKind.CONSTANT}
     out: dict[NameKind, set[str]] = {k: set() for k in NameKind}

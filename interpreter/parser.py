@@ -21,9 +21,8 @@ from lark import Lark, Token, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 from lark.lexer import LexerState, TextSlice
 from lark.parsers.lalr_analysis import Shift
-
-from interpreter import ast as A
-from interpreter.errors import PdlSyntaxError, Span
+from vrc.interpreter import ast as A
+from vrc.interpreter.errors import PdlSyntaxError, Span
 
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 
@@ -33,7 +32,7 @@ _STMT_TYPES = tuple(t for t in A.Stmt.__args__)  # every statement node class
 @lru_cache(maxsize=1)
 def _lark() -> _Engine:
     """The LALR parser (built once) with its reductions wired to one :class:`_Builder`."""
-    grammar = resources.files("interpreter").joinpath("pdl2.lark").read_text(encoding="utf-8")
+    grammar = resources.files("vrc.interpreter").joinpath("pdl2.lark").read_text(encoding="utf-8")
     lark = Lark(
         grammar,
         parser="lalr",

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from enum import Enum, StrEnum
 from typing import Protocol
 
-from interpreter.errors import Span
-from interpreter.values import JointPos, Position, Vector
+from vrc.interpreter.errors import Span
+from vrc.interpreter.values import JointPos, Position, Vector
 
 
 class Interpolation(StrEnum):

@@ -22,12 +22,12 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from interpreter import ast as A
-from interpreter.compiler import _SLICE_YIELD
-from interpreter.errors import PdlRuntimeError, Span
-from interpreter.immediate import StatementHandle
-from interpreter.ports import ArmPort, IoPort
-from interpreter.sysvars import SYSVARS
+from vrc.interpreter import ast as A
+from vrc.interpreter.compiler import _SLICE_YIELD
+from vrc.interpreter.errors import PdlRuntimeError, Span
+from vrc.interpreter.immediate import StatementHandle
+from vrc.interpreter.ports import ArmPort, IoPort
+from vrc.interpreter.sysvars import SYSVARS
 
 
 @dataclass
@@ -133,7 +133,7 @@ class Runtime:
     # ---------------------------------------------------------------- programs
     def load(self, program: A.Program) -> None:
         """Compile a parsed program and make it available to ACTIVATE."""
-        from interpreter.compiler import compile_program
+        from vrc.interpreter.compiler import compile_program
 
         self.compiled[program.name.upper()] = compile_program(program, self)
 
@@ -191,7 +191,7 @@ class Runtime:
         error ends the handle with ``error`` set (render it with ``handle.render()``); such
         errors are not re-raised by :meth:`step`.
         """
-        from interpreter.immediate import start_statement
+        from vrc.interpreter.immediate import start_statement
 
         handle = start_statement(self, text, program_name)
         if not handle.done:
@@ -256,7 +256,7 @@ class Runtime:
             self.io.write(port, index, False)
 
     def _scan(self, run: ProgramRun) -> None:
-        from interpreter.compiler import scan_condition
+        from vrc.interpreter.compiler import scan_condition
 
         line = run.line  # a function called by a WHEN expression does not move the program
         depth = len(run.stack)

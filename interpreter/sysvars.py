@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from interpreter.values import JointPos, Position
+from vrc.interpreter.values import JointPos, Position
 
 
 class VType(StrEnum):

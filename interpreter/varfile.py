@@ -23,8 +23,8 @@ import re
 import tomllib
 from pathlib import Path
 
-from interpreter.errors import PdlRuntimeError, Span, VarFileError
-from interpreter.values import UNINIT, JointPos, PdlArray, PdlRecord, Position, Vector
+from vrc.interpreter.errors import PdlRuntimeError, Span, VarFileError
+from vrc.interpreter.values import UNINIT, JointPos, PdlArray, PdlRecord, Position, Vector
 
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 _POS_KEYS = ("x", "y", "z", "a", "e", "r")

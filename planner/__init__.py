@@ -17,9 +17,9 @@ Public API (SI units; arrays (n,) per joint):
   * errors: :class:`PlannerError` and subclasses.
 """
 
-from planner.blend import BlendInfo, BlendKind, Trajectory, join
-from planner.cartesian import CartesianSegment, plan_cartesian
-from planner.errors import (
+from vrc.planner.blend import BlendInfo, BlendKind, Trajectory, join
+from vrc.planner.cartesian import CartesianSegment, plan_cartesian
+from vrc.planner.errors import (
     DegenerateArcError,
     InfeasibleError,
     InvalidMoveError,
@@ -28,10 +28,10 @@ from planner.errors import (
     SingularityError,
     UnreachableError,
 )
-from planner.joint import JointSegment, plan_ptp
-from planner.laws import LawLimits, MotionLaw, Profile, make_profile
-from planner.plan import joint_target, plan_move, plan_moves
-from planner.request import (
+from vrc.planner.joint import JointSegment, plan_ptp
+from vrc.planner.laws import LawLimits, MotionLaw, Profile, make_profile
+from vrc.planner.plan import joint_target, plan_move, plan_moves
+from vrc.planner.request import (
     Fly,
     FlyType,
     Interpolation,
@@ -40,10 +40,10 @@ from planner.request import (
     Override,
     SpeedOption,
 )
-from planner.robot import RobotLike
-from planner.scaling import ScaledSegment, uniform_scaling
-from planner.segment import JointState, Sample, Samples, Segment, SegmentKind
-from planner.topp import SplinePath, TimeOptimalSegment, time_optimal
+from vrc.planner.robot import RobotLike
+from vrc.planner.scaling import ScaledSegment, uniform_scaling
+from vrc.planner.segment import JointState, Sample, Samples, Segment, SegmentKind
+from vrc.planner.topp import SplinePath, TimeOptimalSegment, time_optimal
 
 __all__ = [
     "BlendInfo",

@@ -25,14 +25,13 @@ from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
-
-from planner.cartesian import CartesianSegment
-from planner.errors import InvalidMoveError, PlannerError
-from planner.hermite import HermitePath
-from planner.inversion import invert_poses
-from planner.laws import LawLimits, MotionLaw, make_profile
-from planner.request import Fly, FlyType
-from planner.segment import Samples, Segment, SegmentKind
+from vrc.planner.cartesian import CartesianSegment
+from vrc.planner.errors import InvalidMoveError, PlannerError
+from vrc.planner.hermite import HermitePath
+from vrc.planner.inversion import invert_poses
+from vrc.planner.laws import LawLimits, MotionLaw, make_profile
+from vrc.planner.request import Fly, FlyType
+from vrc.planner.segment import Samples, Segment, SegmentKind
 
 __all__ = ["BlendInfo", "BlendKind", "Trajectory", "join"]
 

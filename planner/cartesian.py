@@ -16,16 +16,15 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-
-from planner.errors import InvalidMoveError
-from planner.hermite import HermitePath
-from planner.inversion import SINGULAR_TOL, invert_path, task_rows
-from planner.joint import check_joint_limits, joint_limits_for
-from planner.laws import LawLimits, MotionLaw, Profile, make_profile
-from planner.paths import ArcPath, CartesianPath, LinePath
-from planner.request import Interpolation, Move, SpeedOption
-from planner.segment import JointState, Samples, Segment, SegmentKind
-from planner.transition import JointTransition, plan_transition
+from vrc.planner.errors import InvalidMoveError
+from vrc.planner.hermite import HermitePath
+from vrc.planner.inversion import SINGULAR_TOL, invert_path, task_rows
+from vrc.planner.joint import check_joint_limits, joint_limits_for
+from vrc.planner.laws import LawLimits, MotionLaw, Profile, make_profile
+from vrc.planner.paths import ArcPath, CartesianPath, LinePath
+from vrc.planner.request import Interpolation, Move, SpeedOption
+from vrc.planner.segment import JointState, Samples, Segment, SegmentKind
+from vrc.planner.transition import JointTransition, plan_transition
 
 __all__ = ["CartesianJointPath", "CartesianSegment", "cartesian_limits", "plan_cartesian"]
 

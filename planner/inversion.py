@@ -13,10 +13,9 @@ import math
 
 import numpy as np
 from scipy.linalg.lapack import dgesv as _gesv
-
-from planner.errors import JointLimitError, SingularityError, UnreachableError
-from planner.hermite import HermitePath
-from planner.paths import CartesianPath
+from vrc.planner.errors import JointLimitError, SingularityError, UnreachableError
+from vrc.planner.hermite import HermitePath
+from vrc.planner.paths import CartesianPath
 
 __all__ = ["SINGULAR_TOL", "invert_path", "invert_poses", "task_rows"]
 

@@ -11,11 +11,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from planner.errors import InvalidMoveError, JointLimitError
-from planner.laws import LawLimits, MotionLaw, Profile, make_profile
-from planner.request import Override
-from planner.segment import Samples, Segment, SegmentKind
+from vrc.planner.errors import InvalidMoveError, JointLimitError
+from vrc.planner.laws import LawLimits, MotionLaw, Profile, make_profile
+from vrc.planner.request import Override
+from vrc.planner.segment import Samples, Segment, SegmentKind
 
 __all__ = ["JointSegment", "LinearJointPath", "check_joint_limits", "joint_limits_for",
            "plan_ptp"]

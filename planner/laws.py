@@ -22,8 +22,7 @@ from enum import Enum
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
-
-from planner.errors import InfeasibleError, InvalidMoveError
+from vrc.planner.errors import InfeasibleError, InvalidMoveError
 
 __all__ = ["LawLimits", "MotionLaw", "PiecewiseProfile", "Profile", "make_profile",
            "profile_from_ruckig"]

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-from planner.request import OrientationType
+from vrc.planner.request import OrientationType
 
 __all__ = ["OrientationPath"]
 

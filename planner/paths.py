@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from planner.errors import DegenerateArcError
-from planner.orientation import OrientationPath
-from planner.request import Interpolation, OrientationType
+from vrc.planner.errors import DegenerateArcError
+from vrc.planner.orientation import OrientationPath
+from vrc.planner.request import Interpolation, OrientationType
 
 __all__ = ["ArcPath", "CartesianPath", "LinePath"]
 

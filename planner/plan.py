@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-
-from planner.blend import Trajectory, join
-from planner.cartesian import plan_cartesian
-from planner.errors import InvalidMoveError, UnreachableError
-from planner.joint import check_joint_limits, joint_limits_for, plan_ptp
-from planner.laws import MotionLaw
-from planner.request import Interpolation, Move
-from planner.segment import JointState, Segment
-from planner.transition import TransitionSegment, plan_transition
+from vrc.planner.blend import Trajectory, join
+from vrc.planner.cartesian import plan_cartesian
+from vrc.planner.errors import InvalidMoveError, UnreachableError
+from vrc.planner.joint import check_joint_limits, joint_limits_for, plan_ptp
+from vrc.planner.laws import MotionLaw
+from vrc.planner.request import Interpolation, Move
+from vrc.planner.segment import JointState, Segment
+from vrc.planner.transition import TransitionSegment, plan_transition
 
 __all__ = ["joint_target", "plan_move", "plan_moves"]
 

@@ -11,9 +11,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
-
-from planner.errors import InvalidMoveError
-from planner.laws import MotionLaw
+from vrc.planner.errors import InvalidMoveError
+from vrc.planner.laws import MotionLaw
 
 __all__ = ["Fly", "FlyType", "Interpolation", "Move", "OrientationType", "Override",
            "SpeedOption"]

@@ -14,9 +14,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from planner.errors import InfeasibleError
-from planner.segment import Samples, Segment, SegmentKind
+from vrc.planner.errors import InfeasibleError
+from vrc.planner.segment import Samples, Segment, SegmentKind
 
 __all__ = ["ScaledSegment", "torque_profile", "uniform_scaling"]
 

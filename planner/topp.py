@@ -28,9 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-
-from planner.errors import InfeasibleError, InvalidMoveError
-from planner.segment import Samples, Segment, SegmentKind
+from vrc.planner.errors import InfeasibleError, InvalidMoveError
+from vrc.planner.segment import Samples, Segment, SegmentKind
 
 __all__ = ["SplinePath", "TimeOptimalSegment", "time_optimal"]
 

@@ -11,10 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
-
-from planner.errors import InfeasibleError
-from planner.laws import MotionLaw, PiecewiseProfile, profile_from_ruckig
-from planner.segment import JointState, Samples, Segment, SegmentKind
+from vrc.planner.errors import InfeasibleError
+from vrc.planner.laws import MotionLaw, PiecewiseProfile, profile_from_ruckig
+from vrc.planner.segment import JointState, Samples, Segment, SegmentKind
 
 __all__ = ["JointTransition", "TransitionSegment", "plan_transition"]
 

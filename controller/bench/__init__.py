@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-from controller.bench.report import BenchReport, BenchRow, Better
+from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
 SECTIONS: tuple[str, ...] = ("model", "interpreter", "planner", "servo")
 
@@ -13,5 +13,5 @@ __all__ = ["SECTIONS", "BenchReport", "BenchRow", "Better", "run_section"]
 
 def run_section(name: str, quick: bool = False) -> BenchReport:
     """Run one section by name (one of :data:`SECTIONS`)."""
-    module = importlib.import_module(f"controller.bench.{name}")
+    module = importlib.import_module(f"vrc.controller.bench.{name}")
     return module.run(quick=quick)

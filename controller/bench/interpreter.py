@@ -15,10 +15,10 @@ from __future__ import annotations
 import statistics
 import time
 
-from controller.bench.report import BenchReport, BenchRow, Better
-from interpreter.checker import check
-from interpreter.parser import parse
-from interpreter.runtime import Runtime
+from vrc.controller.bench.report import BenchReport, BenchRow, Better
+from vrc.interpreter.checker import check
+from vrc.interpreter.parser import parse
+from vrc.interpreter.runtime import Runtime
 
 
 def generated_program(lines: int = 10_000) -> str:

@@ -10,9 +10,8 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-
-from controller.bench.report import BenchReport, BenchRow, Better
-from controller.model import load_robot
+from vrc.controller.bench.report import BenchReport, BenchRow, Better
+from vrc.controller.model import load_robot
 
 #: the issue's targets: every call ≤ 10 µs median, inverse kinematics ≤ 50 µs
 TARGET_US = {"fk": 10.0, "jacobian": 10.0, "ik": 50.0, "rnea": 10.0, "mass_matrix": 10.0,

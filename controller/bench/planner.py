@@ -15,10 +15,9 @@ import statistics
 import time
 
 import numpy as np
-
-from controller.bench.report import BenchReport, BenchRow
-from controller.model import load_robot
-from planner import (
+from vrc.controller.bench.report import BenchReport, BenchRow
+from vrc.controller.model import load_robot
+from vrc.planner import (
     Fly,
     Interpolation,
     JointState,

@@ -1,6 +1,6 @@
 """Benchmark records shared by every `vrc bench` section.
 
-Each section (``controller.bench.<name>``) exposes ``run(quick: bool = False) -> BenchReport``.
+Each section (``vrc.controller.bench.<name>``) exposes ``run(quick: bool = False) -> BenchReport``.
 Figures are medians (or the stated percentile) of repeated measurements, because the machines are
 shared and noisy; a target, when given, is what the issue asks for.
 """

@@ -10,8 +10,7 @@ encode per cycle (p50 / p99 over all cycles of all runs).
 from __future__ import annotations
 
 import numpy as np
-
-from controller.bench.report import BenchReport, BenchRow, Better
+from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
 # The issue's targets: computed torque at 1 kHz on CAN FD, decentralized at 4 ms / 4 kHz loops.
 TARGETS = {"computed-torque": 20.0, "decentralized": 20.0}
@@ -19,9 +18,9 @@ TARGETS = {"computed-torque": 20.0, "decentralized": 20.0}
 
 def run(quick: bool = False) -> BenchReport:
     """Measure every law; ``quick`` runs each once on a shorter stretch (smoke test)."""
-    from controller.model import load_robot
-    from controller.servo import ControlLaw, CycloidTrajectory
-    from controller.sim import ServoSim, reference_scenario
+    from vrc.controller.model import load_robot
+    from vrc.controller.servo import ControlLaw, CycloidTrajectory
+    from vrc.controller.sim import ServoSim, reference_scenario
 
     robot = load_robot("puma560")
     reference = reference_scenario(robot, 0.7)

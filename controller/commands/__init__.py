@@ -1,1 +1,1 @@
-"""One module per `vrc` sub-command (see :mod:`controller.cli`)."""
+"""One module per `vrc` sub-command (see :mod:`vrc.controller.cli`)."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from controller.bench import SECTIONS, run_section
-from controller.bench.report import dumps
+from vrc.controller.bench import SECTIONS, run_section
+from vrc.controller.bench.report import dumps
 
 HELP = "measure speed: " + ", ".join(SECTIONS) + " or all"
 
@@ -23,7 +23,7 @@ def execute(args: argparse.Namespace) -> int:
         try:
             report = run_section(name, quick=args.quick)
         except ModuleNotFoundError as exc:
-            if args.section != "all" or not (exc.name or "").startswith("controller.bench"):
+            if args.section != "all" or not (exc.name or "").startswith("vrc.controller.bench"):
                 raise
             continue  # a section that is not built yet
         reports.append(report)

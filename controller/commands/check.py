@@ -11,10 +11,10 @@ import json
 import sys
 from pathlib import Path
 
-from interpreter.api import check_source, read_source
-from interpreter.errors import Diagnostic, PdlError, Severity, render
-from interpreter.runtime import Runtime
-from interpreter.varfile import load_varfile
+from vrc.interpreter.api import check_source, read_source
+from vrc.interpreter.errors import Diagnostic, PdlError, Severity, render
+from vrc.interpreter.runtime import Runtime
+from vrc.interpreter.varfile import load_varfile
 
 HELP = "parse and check PDL2 programs (file:line:col: error|warning: message)"
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from controller.servo import ControlLaw
+from vrc.controller.servo import ControlLaw
 
 HELP = "virtual teach pendant: jog, teach, run, hold, I/O, typed PDL2 statements, lead-through"
 
@@ -21,7 +21,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from controller.pendant.session import PendantSession
+    from vrc.controller.pendant.session import PendantSession
 
     io_file = args.io
     if io_file is None and args.program is not None:
@@ -32,7 +32,7 @@ def execute(args: argparse.Namespace) -> int:
         session.unit.drives_on()
     try:
         if sys.stdin.isatty() and sys.stdout.isatty():
-            from controller.pendant.tui import run_interactive
+            from vrc.controller.pendant.tui import run_interactive
 
             return run_interactive(session)
         return _scripted(session)

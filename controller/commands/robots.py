@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from controller.model import DEFAULT_ROBOT, builtin_names, load_robot
+from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
 
 HELP = "list the built-in robots (DOF, reach, payload, source), or validate robot files"
 

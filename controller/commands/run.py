@@ -7,8 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from controller.errors import UsageError
-from controller.servo import ControlLaw
+from vrc.controller.errors import UsageError
+from vrc.controller.servo import ControlLaw
 
 HELP = "run a PDL2 program end to end (interpreter, planner, servo, CANopen drives, plant)"
 
@@ -53,7 +53,7 @@ def _positive_int(text: str) -> int:
 
 
 def _injection(text: str):
-    from controller.unit import Injection
+    from vrc.controller.unit import Injection
 
     try:
         return Injection.parse(text)
@@ -114,10 +114,10 @@ class _Progress:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from controller.unit import ControlUnit, RunOptions
+    from vrc.controller.unit import ControlUnit, RunOptions
 
     if args.bus != "lockstep":
-        from controller.live import parse_bus
+        from vrc.controller.live import parse_bus
 
         try:
             parse_bus(args.bus)
@@ -157,8 +157,8 @@ def execute(args: argparse.Namespace) -> int:
         progress.close()
     try:
         if args.plot is not None:
-            from controller.plots import plot_trace
-            from controller.trace import read_trace
+            from vrc.controller.plots import plot_trace
+            from vrc.controller.trace import read_trace
 
             try:
                 plot_trace(read_trace(trace), args.plot, unit.robot.tau_peak, program.name)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from controller.errors import UsageError
-from controller.servo import ControlLaw, ServoError
+from vrc.controller.errors import UsageError
+from vrc.controller.servo import ControlLaw, ServoError
 
 HELP = "servo-law tracking errors on the emulated drive bus (RMS / max joint error per law)"
 
@@ -31,8 +31,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from controller.model import load_robot
-    from controller.sim import ServoSim, reference_scenario
+    from vrc.controller.model import load_robot
+    from vrc.controller.sim import ServoSim, reference_scenario
 
     if not 0.0 < args.fraction <= 1.0:
         raise UsageError(f"--fraction must be in (0, 1], got {args.fraction}")

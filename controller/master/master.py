@@ -3,7 +3,7 @@
 Start-up (NMT boot-up check, SDO writes of mode, limits, interpolation period, heartbeat and PDO
 mapping) goes through the ``canopen`` package's SDO client. The cyclic path is hand-made and lean:
 TPDOs are stored raw on reception and unpacked with precompiled structs when the cycle reads them,
-RPDOs are packed from NumPy arrays (see :mod:`controller.master.pdo`).
+RPDOs are packed from NumPy arrays (see :mod:`vrc.controller.master.pdo`).
 
 The master is driven from outside, once per bus cycle::
 
@@ -34,13 +34,12 @@ import canopen
 import numpy as np
 from canopen.sdo import SdoVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
-
-from controller.master.errors import BootError, ConfigurationError
-from controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, build_images
-from controller.master.supervision import Fault, FaultKind, HeartbeatConsumer, decode_emcy
-from controller.servo.laws import JointFeedback, ServoCommand
-from drives.axis import AxisParams, Scaling
-from drives.cia402 import (
+from vrc.controller.master.errors import BootError, ConfigurationError
+from vrc.controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, build_images
+from vrc.controller.master.supervision import Fault, FaultKind, HeartbeatConsumer, decode_emcy
+from vrc.controller.servo.laws import JointFeedback, ServoCommand
+from vrc.drives.axis import AxisParams, Scaling
+from vrc.drives.cia402 import (
     COB_NMT,
     COB_SYNC,
     PDO_NOT_VALID,
@@ -57,7 +56,7 @@ from drives.cia402 import (
     cob_tpdo,
     decode_state,
 )
-from drives.eds import EDS_PATH
+from vrc.drives.eds import EDS_PATH
 
 
 class MasterState(Enum):

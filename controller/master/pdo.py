@@ -10,8 +10,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from controller.master.errors import ConfigurationError
-from drives.cia402 import Obj, cob_rpdo, cob_tpdo
+from vrc.controller.master.errors import ConfigurationError
+from vrc.drives.cia402 import Obj, cob_rpdo, cob_tpdo
 
 _CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
           (32, False): "I", (32, True): "i"}

@@ -8,9 +8,9 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from controller.errors import RobotFileError, UnreachableError
-from controller.model.robot import Gains, Robot
-from controller.model.spec import RobotSpec, parse_robot_file
+from vrc.controller.errors import RobotFileError, UnreachableError
+from vrc.controller.model.robot import Gains, Robot
+from vrc.controller.model.spec import RobotSpec, parse_robot_file
 
 __all__ = ["BUILTIN_DIR", "DEFAULT_ROBOT", "Gains", "Robot", "RobotSpec", "UnreachableError",
            "builtin_names", "load_robot", "load_spec"]

@@ -17,7 +17,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from controller.errors import ControllerError
+from vrc.controller.errors import ControllerError
 
 __all__ = ["TURN_AXES", "Config", "format_config", "parse_config", "turn_of"]
 

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-
-from controller.model.spec import RobotSpec
+from vrc.controller.model.spec import RobotSpec
 
 __all__ = ["build_model", "dh_fixed_part"]
 

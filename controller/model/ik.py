@@ -12,10 +12,9 @@ import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
-
-from controller.errors import UnreachableError
-from controller.model.config import Config, format_config, turn_of
-from controller.model.spec import RobotSpec
+from vrc.controller.errors import UnreachableError
+from vrc.controller.model.config import Config, format_config, turn_of
+from vrc.controller.model.spec import RobotSpec
 
 __all__ = ["IkSolver", "kinematic_class"]
 

@@ -17,12 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-
-from controller.model.config import parse_config
-from controller.model.dh import build_model
-from controller.model.euler import zyz_to_matrix
-from controller.model.ik import IkSolver
-from controller.model.spec import RobotSpec
+from vrc.controller.model.config import parse_config
+from vrc.controller.model.dh import build_model
+from vrc.controller.model.euler import zyz_to_matrix
+from vrc.controller.model.ik import IkSolver
+from vrc.controller.model.spec import RobotSpec
 
 __all__ = ["Gains", "Robot"]
 

@@ -61,8 +61,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from controller.errors import RobotFileError
+from vrc.controller.errors import RobotFileError
 
 __all__ = ["GainSpec", "JointSpec", "RobotSpec", "parse_robot_file", "parse_robot_text"]
 

@@ -25,17 +25,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from controller.errors import ControllerError
-from controller.io_scenario import parse_signal
-from controller.model.euler import matrix_to_zyz, zyz_to_matrix
-from controller.motion import EntryState, Termination, TermType
-from controller.unit import ControlUnit, RunOptions, UnitState
-from planner.cartesian import plan_cartesian
-from planner.errors import PlannerError
-from planner.joint import plan_ptp
-from planner.request import Interpolation, Move
-from planner.segment import JointState
+from vrc.controller.errors import ControllerError
+from vrc.controller.io_scenario import parse_signal
+from vrc.controller.model.euler import matrix_to_zyz, zyz_to_matrix
+from vrc.controller.motion import EntryState, Termination, TermType
+from vrc.controller.unit import ControlUnit, RunOptions, UnitState
+from vrc.planner.cartesian import plan_cartesian
+from vrc.planner.errors import PlannerError
+from vrc.planner.joint import plan_ptp
+from vrc.planner.request import Interpolation, Move
+from vrc.planner.segment import JointState
 
 __all__ = ["COMMANDS", "PendantError", "PendantSession"]
 
@@ -264,8 +263,8 @@ class PendantSession:
             raise PendantError("usage: teach NAME")
         if self.unit.runtime is None or self.program_path is None:
             raise PendantError("teach needs a program: start the pendant with --program FILE")
-        from interpreter.values import Position
-        from interpreter.varfile import save_varfile, set_variable
+        from vrc.interpreter.values import Position
+        from vrc.interpreter.varfile import save_varfile, set_variable
 
         tcp = self.robot.fk(self.unit.q)
         a, e, r = matrix_to_zyz(tcp[:3, :3])
@@ -403,7 +402,7 @@ class PendantSession:
         handle = rt.execute_statement(text, self.unit.program_name)
         self._run_until(lambda: handle.done, 120.0, "statement")
         if handle.error is not None:
-            from interpreter.errors import render
+            from vrc.interpreter.errors import render
 
             return render(handle.error, text) + "\n"
         return "ok\n"

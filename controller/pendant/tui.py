@@ -6,7 +6,7 @@ from __future__ import annotations
 import asyncio
 import time
 
-from controller.pendant.session import COMMANDS, PendantSession
+from vrc.controller.pendant.session import COMMANDS, PendantSession
 
 __all__ = ["run_interactive"]
 

@@ -1,9 +1,9 @@
 """Servo layer: the four control laws of DESIGN.md, delay compensation, reference trajectories
 and error figures."""
 
-from controller.servo.delay import predict_state
-from controller.servo.errors import ServoError
-from controller.servo.laws import (
+from vrc.controller.servo.delay import predict_state
+from vrc.controller.servo.errors import ServoError
+from vrc.controller.servo.laws import (
     ComputedTorqueLaw,
     ControlLaw,
     DecentralizedLaw,
@@ -17,9 +17,9 @@ from controller.servo.laws import (
     SetpointKind,
     make_law,
 )
-from controller.servo.metrics import ErrorStats
-from controller.servo.model import ServoModel
-from controller.servo.reference import CycloidTrajectory, exercise_trajectory
+from vrc.controller.servo.metrics import ErrorStats
+from vrc.controller.servo.model import ServoModel
+from vrc.controller.servo.reference import CycloidTrajectory, exercise_trajectory
 
 __all__ = [
     "ComputedTorqueLaw",

@@ -10,8 +10,7 @@ extrapolated to t + lead with the expected acceleration (a Smith-predictor-like 
 from __future__ import annotations
 
 import numpy as np
-
-from controller.servo.laws import JointFeedback
+from vrc.controller.servo.laws import JointFeedback
 
 
 def predict_state(fb: JointFeedback, lead: float, qdd: np.ndarray) -> JointFeedback:

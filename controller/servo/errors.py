@@ -1,6 +1,6 @@
 """Errors of the servo layer (under the package root :class:`ControllerError`)."""
 
-from controller.errors import ControllerError
+from vrc.controller.errors import ControllerError
 
 
 class ServoError(ControllerError):

@@ -11,9 +11,8 @@ from dataclasses import dataclass
 from enum import Enum, StrEnum
 
 import numpy as np
-
-from controller.servo.errors import ServoError
-from controller.servo.model import ServoModel
+from vrc.controller.servo.errors import ServoError
+from vrc.controller.servo.model import ServoModel
 
 
 class SetpointKind(Enum):

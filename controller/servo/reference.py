@@ -11,9 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from controller.servo.errors import ServoError
-from controller.servo.laws import JointReference
+from vrc.controller.servo.errors import ServoError
+from vrc.controller.servo.laws import JointReference
 
 TWO_PI = 2.0 * np.pi
 

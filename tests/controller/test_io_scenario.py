@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import pytest
-
-from controller.errors import UsageError
-from controller.io_image import IoImage
-from controller.io_scenario import IoEngine, PortKind, Signal, parse_scenario, parse_signal
+from vrc.controller.errors import UsageError
+from vrc.controller.io_image import IoImage
+from vrc.controller.io_scenario import IoEngine, PortKind, Signal, parse_scenario, parse_signal
 
 SCENARIO = """
 [[event]]

@@ -3,7 +3,7 @@
 Oracles from outside the master: an independent ``canopen`` SDO client reads back what the master
 configured; expected bus values are computed by hand from the robot file (counts, ‰) and packed
 with explicit ``int.to_bytes``; the bus load is recomputed with ``drives.timing`` from the frame
-sizes; the CiA 402 transition table of ``drives.cia402`` checks the enabling sequence.
+sizes; the CiA 402 transition table of ``vrc.drives.cia402`` checks the enabling sequence.
 """
 
 from __future__ import annotations
@@ -15,8 +15,7 @@ import warnings
 import canopen
 import numpy as np
 import pytest
-
-from controller.master import (
+from vrc.controller.master import (
     BootError,
     CanopenMaster,
     ConfigurationError,
@@ -25,15 +24,15 @@ from controller.master import (
     MasterConfig,
     MasterState,
 )
-from controller.master.master import _enable_step, _interpolation_period
-from controller.master.supervision import Fault, decode_emcy
-from controller.model import load_robot
-from controller.servo import ControlLaw, JointReference, ServoCommand, SetpointKind
-from controller.sim import ServoSim, axis_params
-from drives import DriveSystem, LockstepBus
-from drives.cia402 import TRANSITIONS, Command, Controlword, State402, decode_command
-from drives.eds import EDS_PATH
-from drives.timing import BusTiming, FrameSpec, check_cycle, frame_time, servo_cycle
+from vrc.controller.master.master import _enable_step, _interpolation_period
+from vrc.controller.master.supervision import Fault, decode_emcy
+from vrc.controller.model import load_robot
+from vrc.controller.servo import ControlLaw, JointReference, ServoCommand, SetpointKind
+from vrc.controller.sim import ServoSim, axis_params
+from vrc.drives import DriveSystem, LockstepBus
+from vrc.drives.cia402 import TRANSITIONS, Command, Controlword, State402, decode_command
+from vrc.drives.eds import EDS_PATH
+from vrc.drives.timing import BusTiming, FrameSpec, check_cycle, frame_time, servo_cycle
 
 
 @pytest.fixture(scope="module")
@@ -262,8 +261,8 @@ def test_master_state_after_start(puma):
 
 
 def test_torque_mode_on_classical_can_maps_velocity_into_a_second_tpdo(puma):
-    from controller.servo import CycloidTrajectory
-    from controller.sim import BusProfile
+    from vrc.controller.servo import CycloidTrajectory
+    from vrc.controller.sim import BusProfile
 
     sim = ServoSim(puma, ControlLaw.PD_GRAVITY, profile=BusProfile(0.004, fd=False))
     q0 = (puma.q_min + puma.q_max) / 2
@@ -283,7 +282,7 @@ def test_torque_mode_on_classical_can_maps_velocity_into_a_second_tpdo(puma):
 
 
 def test_a_shared_fd_rpdo_has_room_for_seven_axes_only():
-    from controller.master import build_images
+    from vrc.controller.master import build_images
 
     assert len(build_images(tuple(range(1, 8)), True, False, True)) == 7
     with pytest.raises(ConfigurationError, match="at most 7 axes"):

@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
-from controller.errors import UnreachableError
-from controller.model import Robot, builtin_names, load_robot, load_spec
+from vrc.controller.errors import UnreachableError
+from vrc.controller.model import Robot, builtin_names, load_robot, load_spec
 
 
 @pytest.mark.parametrize("name", builtin_names())

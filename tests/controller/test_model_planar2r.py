@@ -19,8 +19,7 @@ import math
 
 import numpy as np
 import pytest
-
-from controller.model import load_robot
+from vrc.controller.model import load_robot
 
 # The parameters documented in controller/robots/planar2r.toml
 M1, M2, A1, A2, L1, L2 = 5.0, 3.0, 0.5, 0.4, 0.25, 0.2

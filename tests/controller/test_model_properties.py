@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from controller.model import builtin_names, load_robot
+from vrc.controller.model import builtin_names, load_robot
 
 ROBOTS = builtin_names()
 

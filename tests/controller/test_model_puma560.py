@@ -20,8 +20,7 @@ import math
 
 import numpy as np
 import pytest
-
-from controller.model import load_robot
+from vrc.controller.model import load_robot
 
 QN = np.array([0.0, math.pi / 4, math.pi, 0.0, math.pi / 4, 0.0])
 TOL = 5e-5

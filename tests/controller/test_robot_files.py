@@ -9,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from controller.cli import main
-from controller.errors import RobotFileError
-from controller.model import BUILTIN_DIR, load_robot
-from controller.model.euler import matrix_to_zyz, pdl_from_pose, pose_from_pdl, zyz_to_matrix
-from controller.model.spec import parse_robot_text
+from vrc.controller.cli import main
+from vrc.controller.errors import RobotFileError
+from vrc.controller.model import BUILTIN_DIR, load_robot
+from vrc.controller.model.euler import matrix_to_zyz, pdl_from_pose, pose_from_pdl, zyz_to_matrix
+from vrc.controller.model.spec import parse_robot_text
 
 PUMA = (BUILTIN_DIR / "puma560.toml").read_text()
 
@@ -77,7 +76,7 @@ def test_unknown_robot_name_lists_the_builtins():
 
 
 def _vrc(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "controller.cli", *argv], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "vrc.controller.cli", *argv], capture_output=True,
                           text=True, check=False)
 
 

@@ -1,11 +1,11 @@
-"""`vrc servo` and `vrc bench servo` from the command line (entry point `controller.cli.main`)."""
+"""`vrc servo` and `vrc bench servo` from the command line (`vrc.controller.cli.main`)."""
 
 from __future__ import annotations
 
 import json
 
-from controller.bench.report import Better
-from controller.cli import main
+from vrc.controller.bench.report import Better
+from vrc.controller.cli import main
 
 
 def test_vrc_servo_json_table_for_one_law(capsys):

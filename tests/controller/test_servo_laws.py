@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
-
-from controller.servo import (
+from vrc.controller.servo import (
     ComputedTorqueLaw,
     ControlLaw,
     FrictionCompensation,
@@ -233,7 +232,7 @@ def test_pd_gravity_friction_term_is_the_model_friction_at_the_reference_velocit
 def test_computed_torque_fast_path_equals_the_general_one_on_the_real_model(mode):
     # controller.model.Robot offers rnea + armature: the law then skips friction(q̇); the
     # torque must be the same as through inverse_dynamics (which includes friction(q̇)).
-    from controller.model import load_robot
+    from vrc.controller.model import load_robot
 
     robot = load_robot("puma560")
 

@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from controller.servo import ServoError, exercise_trajectory
+from vrc.controller.servo import ServoError, exercise_trajectory
 
 Q_MIN = np.array([-2.8, -1.9, -0.9, -4.6, -1.7, -4.6])
 Q_MAX = np.array([2.8, 1.9, 3.9, 4.6, 1.7, 4.6])

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from controller.timescale import PathClock
+from vrc.controller.timescale import PathClock
 
 
 def test_hold_decelerates_smoothly_to_rest_and_start_resumes():

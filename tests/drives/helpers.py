@@ -9,8 +9,7 @@ import struct
 
 import can
 import numpy as np
-
-from drives import AxisParams, DriveSystem, LockstepBus
+from vrc.drives import AxisParams, DriveSystem, LockstepBus
 
 _channel_ids = itertools.count()
 

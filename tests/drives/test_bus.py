@@ -2,8 +2,7 @@
 
 import can
 import pytest
-
-from drives import BusTiming, LockstepBus
+from vrc.drives import BusTiming, LockstepBus
 
 
 def _msg(cob, data=b""):

@@ -5,10 +5,10 @@ transfers, reading and re-mapping the PDO configuration, PDO decoding by canopen
 import canopen
 import pytest
 from canopen.sdo.exceptions import SdoAbortedError
+from vrc.drives import LockstepBus
+from vrc.drives.cia402 import SdoAbortCode
+from vrc.drives.eds import EDS_PATH
 
-from drives import LockstepBus
-from drives.cia402 import SdoAbortCode
-from drives.eds import EDS_PATH
 from tests.drives.helpers import DecoupledArm, axis
 
 
@@ -50,7 +50,7 @@ def test_sdo_read_and_write_of_every_mapped_object(remote):
     node = nodes[9]
     mapped = list(_mapped(node.object_dictionary))
     # every object of the default mappings is among them
-    from drives.eds import RPDO_DEFAULTS, TPDO_DEFAULTS
+    from vrc.drives.eds import RPDO_DEFAULTS, TPDO_DEFAULTS
 
     indices = {v.index for v in mapped}
     assert {e >> 16 for m in RPDO_DEFAULTS + TPDO_DEFAULTS for e in m} <= indices

@@ -1,9 +1,8 @@
 """The shipped EDS: generated from the object table, loadable by canopen, complete."""
 
 import canopen
-
-from drives.cia402 import OpMode, supported_modes_bits
-from drives.eds import EDS_PATH, render_eds
+from vrc.drives.cia402 import OpMode, supported_modes_bits
+from vrc.drives.eds import EDS_PATH, render_eds
 
 # CANOPEN.md §1.1 plus the communication objects the brief names
 REQUIRED = [

@@ -7,8 +7,8 @@ import struct
 
 import numpy as np
 import pytest
+from vrc.drives.cia402 import EmcyCode, State402
 
-from drives.cia402 import EmcyCode, State402
 from tests.drives.helpers import DecoupledArm, axis
 
 J = 2.0  # kg·m² joint side

@@ -4,9 +4,9 @@ entries, CAN FD mapping, event-driven TPDO, length errors) and measured bus load
 import struct
 
 import pytest
+from vrc.drives import BusTiming, cycle_load, servo_cycle
+from vrc.drives.cia402 import EmcyCode, NmtState, State402
 
-from drives import BusTiming, cycle_load, servo_cycle
-from drives.cia402 import EmcyCode, NmtState, State402
 from tests.drives.helpers import DecoupledArm, axis
 
 

@@ -12,10 +12,10 @@ import canopen
 import numpy as np
 import pytest
 from canopen.profiles.p402 import BaseNode402
+from vrc.controller.model import load_robot
+from vrc.drives import DriveSystem
+from vrc.drives.eds import EDS_PATH
 
-from controller.model import load_robot
-from drives import DriveSystem
-from drives.eds import EDS_PATH
 from tests.drives.helpers import robot_params
 
 PERIOD = 0.004

@@ -5,10 +5,10 @@ import struct
 
 import numpy as np
 import pytest
+from vrc.controller.model import load_robot
+from vrc.drives import ConfigurationError, Plant
+from vrc.drives.cia402 import State402
 
-from controller.model import load_robot
-from drives import ConfigurationError, Plant
-from drives.cia402 import State402
 from tests.drives.helpers import lockstep_system, robot_params
 
 Q0 = np.array([0.1, 0.4, -0.6, 0.2, 0.3, -0.1])

@@ -4,8 +4,8 @@ segmented transfers. Expected bytes follow CiA 301 and the capture in CANOPEN.md
 import struct
 
 import pytest
+from vrc.drives.cia402 import SdoAbortCode
 
-from drives.cia402 import SdoAbortCode
 from tests.drives.helpers import DecoupledArm, axis
 
 

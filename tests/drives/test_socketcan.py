@@ -6,8 +6,8 @@ import time
 
 import can
 import pytest
+from vrc.drives import DriveSystem
 
-from drives import DriveSystem
 from tests.drives.helpers import DecoupledArm, axis
 
 pytestmark = pytest.mark.vcan

@@ -3,8 +3,8 @@ own statusword decoding (State402.SW_MASK) as the independent oracle."""
 
 import pytest
 from canopen.profiles.p402 import State402 as CanopenState
+from vrc.drives.cia402 import EmcyCode, State402, decode_state
 
-from drives.cia402 import EmcyCode, State402, decode_state
 from tests.drives.helpers import DecoupledArm, axis
 
 NAME = {

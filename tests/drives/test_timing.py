@@ -3,9 +3,8 @@
 import warnings
 
 import pytest
-
-from drives import BusLoadError, BusLoadWarning, BusTiming, check_cycle, cycle_load, servo_cycle
-from drives.timing import frame_bits
+from vrc.drives import BusLoadError, BusLoadWarning, BusTiming, check_cycle, cycle_load, servo_cycle
+from vrc.drives.timing import frame_bits
 
 
 @pytest.mark.parametrize(("n", "bits"), [(0, 55), (4, 95), (6, 115), (8, 135)])
@@ -69,7 +68,7 @@ def test_500k_case_a_matches_reference_table():
 
 
 def test_fd_frame_on_classical_bus_is_refused():
-    from drives import ConfigurationError
+    from vrc.drives import ConfigurationError
 
     with pytest.raises(ConfigurationError):
         cycle_load(servo_cycle(1, [8], [8], fd=True), BusTiming(1_000_000), 0.001)

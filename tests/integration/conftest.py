@@ -16,7 +16,7 @@ PROGRAMS = REPO / "programs"
 def run_vrc(*argv: str, cwd: Path | None = None, stdin: str | None = None,
             timeout: float = 300) -> subprocess.CompletedProcess:
     """`vrc ARGV…` in a fresh interpreter; returns the completed process (text mode)."""
-    return subprocess.run([sys.executable, "-m", "controller.cli", *argv], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "vrc.controller.cli", *argv], capture_output=True,
                           text=True, check=False, cwd=cwd, input=stdin, timeout=timeout)
 
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from vrc.controller.trace import read_trace
+from vrc.controller.unit import ControlUnit, Injection, RunOptions, UnitState
 
-from controller.trace import read_trace
-from controller.unit import ControlUnit, Injection, RunOptions, UnitState
 from tests.integration.conftest import run_vrc
 
 A = np.array([0.55, -0.15, 0.40])

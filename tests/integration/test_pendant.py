@@ -8,9 +8,9 @@ import shutil
 import tomllib
 
 import numpy as np
+from vrc.controller.pendant.session import lead_through_program
+from vrc.interpreter.api import check_source
 
-from controller.pendant.session import lead_through_program
-from interpreter.api import check_source
 from tests.integration.conftest import PROGRAMS, run_vrc
 
 SCRIPT = """\

@@ -12,10 +12,10 @@ import tomllib
 
 import numpy as np
 import pytest
+from vrc.controller.model.euler import pose_from_pdl
+from vrc.controller.servo import ControlLaw
+from vrc.controller.unit import ControlUnit, RunOptions
 
-from controller.model.euler import pose_from_pdl
-from controller.servo import ControlLaw
-from controller.unit import ControlUnit, RunOptions
 from tests.integration.conftest import PROGRAMS, run_vrc
 
 SUMMARY_FIELDS = {"simulated_s", "cycle_times_s", "max_following_error_deg",

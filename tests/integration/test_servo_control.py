@@ -20,11 +20,10 @@ import dataclasses
 import numpy as np
 import pytest
 from scipy.optimize import fsolve
-
-from controller.master import MasterState
-from controller.model import Robot, load_robot, load_spec
-from controller.servo import ControlLaw, CycloidTrajectory, FrictionCompensation, PdGravityLaw
-from controller.sim import ServoSim, reference_scenario
+from vrc.controller.master import MasterState
+from vrc.controller.model import Robot, load_robot, load_spec
+from vrc.controller.servo import ControlLaw, CycloidTrajectory, FrictionCompensation, PdGravityLaw
+from vrc.controller.sim import ServoSim, reference_scenario
 
 
 @pytest.fixture(scope="module")

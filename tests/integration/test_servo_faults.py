@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from controller.master import FaultKind, MasterState
-from controller.model import load_robot
-from controller.servo import ControlLaw, JointReference
-from controller.sim import ServoSim, reference_scenario
-from drives.cia402 import POWERED_STATES, EmcyCode, NmtCommand, State402
+from vrc.controller.master import FaultKind, MasterState
+from vrc.controller.model import load_robot
+from vrc.controller.servo import ControlLaw, JointReference
+from vrc.controller.sim import ServoSim, reference_scenario
+from vrc.drives.cia402 import POWERED_STATES, EmcyCode, NmtCommand, State402
 
 
 @pytest.fixture(scope="module")

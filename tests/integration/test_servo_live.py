@@ -8,10 +8,9 @@ import os
 import socket
 
 import pytest
-
-from controller.master import MasterState
-from controller.model import load_robot
-from controller.sim import reference_scenario, run_live
+from vrc.controller.master import MasterState
+from vrc.controller.model import load_robot
+from vrc.controller.sim import reference_scenario, run_live
 
 
 def _socketcan_skip_reason() -> str | None:

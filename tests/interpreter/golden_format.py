@@ -11,8 +11,8 @@ Times are the virtual time of the step, in s with 3 decimals.
 
 from __future__ import annotations
 
-from interpreter.ports import MoveRequest
-from interpreter.values import format_value
+from vrc.interpreter.ports import MoveRequest
+from vrc.interpreter.values import format_value
 
 
 def request_line(t: float, call) -> str:

@@ -6,15 +6,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from interpreter.ports import (
+from vrc.interpreter.ports import (
     HandAction,
     MotionProgress,
     MotionRejected,
     MotionState,
     MoveRequest,
 )
-from interpreter.values import JointPos, Position
+from vrc.interpreter.values import JointPos, Position
 
 
 class Clock:

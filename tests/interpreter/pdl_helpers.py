@@ -5,10 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from pdl_fakes import Clock, FakeArm, FakeIo
-
-from interpreter.api import read_source
-from interpreter.parser import parse
-from interpreter.runtime import Runtime
+from vrc.interpreter.api import read_source
+from vrc.interpreter.parser import parse
+from vrc.interpreter.runtime import Runtime
 
 GOLDEN = Path(__file__).parent / "golden"
 

@@ -6,7 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
-from controller.cli import main
+from vrc.controller.cli import main
 
 GOLDEN = Path(__file__).parent / "golden"
 

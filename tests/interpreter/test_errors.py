@@ -5,10 +5,9 @@ from __future__ import annotations
 import pytest
 from error_cases import CASES
 from pdl_fakes import Clock, FakeArm, FakeIo
-
-from interpreter.api import check_source
-from interpreter.errors import PdlError, Severity, render
-from interpreter.runtime import Runtime
+from vrc.interpreter.api import check_source
+from vrc.interpreter.errors import PdlError, Severity, render
+from vrc.interpreter.runtime import Runtime
 
 EXPECTED = {
     'missing_then': ('unexpected end of line (expected THEN)', 9, 7, 1),

@@ -11,10 +11,9 @@ from __future__ import annotations
 import pytest
 from golden_format import io_line, request_line
 from pdl_helpers import GOLDEN, Rig
-
-from interpreter.ports import Interpolation, MoveTarget
-from interpreter.values import JointPos, Position
-from interpreter.varfile import load_varfile
+from vrc.interpreter.ports import Interpolation, MoveTarget
+from vrc.interpreter.values import JointPos, Position
+from vrc.interpreter.varfile import load_varfile
 
 
 def _din(index: int, value: bool):

@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import pytest
 from pdl_fakes import Clock, FakeArm, FakeIo
-
-from interpreter.errors import PdlCheckError, PdlRuntimeError, PdlSyntaxError
-from interpreter.parser import parse
-from interpreter.ports import Interpolation
-from interpreter.runtime import Runtime
-from interpreter.values import Position
+from vrc.interpreter.errors import PdlCheckError, PdlRuntimeError, PdlSyntaxError
+from vrc.interpreter.parser import parse
+from vrc.interpreter.ports import Interpolation
+from vrc.interpreter.runtime import Runtime
+from vrc.interpreter.values import Position
 
 HK = """PROGRAM hk
 VAR home : POSITION

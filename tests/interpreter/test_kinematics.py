@@ -7,11 +7,10 @@ import math
 
 import pytest
 from pdl_fakes import Clock, FakeArm, FakeIo, Planar2RArm
-
-from interpreter.api import check_source
-from interpreter.errors import PdlRuntimeError, PdlUnsupportedError
-from interpreter.parser import parse
-from interpreter.runtime import Runtime
+from vrc.interpreter.api import check_source
+from vrc.interpreter.errors import PdlRuntimeError, PdlUnsupportedError
+from vrc.interpreter.parser import parse
+from vrc.interpreter.runtime import Runtime
 
 KIN = """PROGRAM kin
 VAR j, back, elbow : JOINTPOS

@@ -9,9 +9,8 @@ from pathlib import Path
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from interpreter.api import check_source
-from interpreter.errors import PdlError
+from vrc.interpreter.api import check_source
+from vrc.interpreter.errors import PdlError
 
 GOLDEN = Path(__file__).parent / "golden"
 SOURCES = [p.read_text(encoding="latin-1") for p in sorted(GOLDEN.glob("*.pdl"))]
@@ -61,9 +60,8 @@ STATEMENT_WORDS = ["MOVE", "LINEAR", "TO", "home", "$DOUT[3]", ":=", "ON", "WRIT
        | st.binary(max_size=12).map(lambda b: b.decode("latin-1")))
 def test_typed_statements_never_raise(text):
     from pdl_fakes import Clock, FakeArm, FakeIo
-
-    from interpreter.parser import parse
-    from interpreter.runtime import Runtime
+    from vrc.interpreter.parser import parse
+    from vrc.interpreter.runtime import Runtime
 
     clock = Clock()
     rt = Runtime(FakeArm(clock), FakeIo(clock))

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from pdl_helpers import GOLDEN, Rig
-
-from interpreter.api import check_source, read_source
-from interpreter.values import Position
-from interpreter.varfile import get_variable, load_varfile
+from vrc.interpreter.api import check_source, read_source
+from vrc.interpreter.values import Position
+from vrc.interpreter.varfile import get_variable, load_varfile
 
 PRINTED = """PROGRAM pack
 VAR

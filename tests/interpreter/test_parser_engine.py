@@ -12,9 +12,8 @@ from pathlib import Path
 
 import pytest
 from error_cases import CASES
-
-from interpreter.errors import PdlError
-from interpreter.parser import _lark
+from vrc.interpreter.errors import PdlError
+from vrc.interpreter.parser import _lark
 
 HERE = Path(__file__).parent
 FILES = sorted([*HERE.glob("golden/*.pdl"), *HERE.glob("real/*.pdl")])
@@ -58,8 +57,8 @@ def test_fast_lexer_and_loop_agree_with_lark(name, text):
 
 
 def test_statement_entry_point_parses_one_statement():
-    from interpreter import ast as A
-    from interpreter.parser import parse_statement
+    from vrc.interpreter import ast as A
+    from vrc.interpreter.parser import parse_statement
 
     s = parse_statement("MOVE LINEAR TO home")
     assert isinstance(s, A.Move) and s.interp == "LINEAR"

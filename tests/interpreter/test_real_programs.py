@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from interpreter.api import check_source, read_source
-from interpreter.errors import Severity
+from vrc.interpreter.api import check_source, read_source
+from vrc.interpreter.errors import Severity
 
 REAL = Path(__file__).parent / "real"
 FILES = sorted(REAL.glob("*.pdl"))

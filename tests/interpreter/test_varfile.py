@@ -7,12 +7,11 @@ import tomllib
 
 import pytest
 from pdl_fakes import Clock, FakeArm, FakeIo
-
-from interpreter.errors import PdlRuntimeError, VarFileError, render
-from interpreter.parser import parse
-from interpreter.runtime import Runtime
-from interpreter.values import UNINIT, JointPos, PdlArray, Position, Vector
-from interpreter.varfile import get_variable, load_varfile, save_varfile, set_variable
+from vrc.interpreter.errors import PdlRuntimeError, VarFileError, render
+from vrc.interpreter.parser import parse
+from vrc.interpreter.runtime import Runtime
+from vrc.interpreter.values import UNINIT, JointPos, PdlArray, Position, Vector
+from vrc.interpreter.varfile import get_variable, load_varfile, save_varfile, set_variable
 
 CELL = """PROGRAM cell
 TYPE part_t = RECORD

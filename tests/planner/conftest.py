@@ -5,8 +5,7 @@ from __future__ import annotations
 import functools
 
 import pytest
-
-from controller.model import load_robot
+from vrc.controller.model import load_robot
 
 ROBOTS = ("puma560", "planar2r", "industrial6")
 

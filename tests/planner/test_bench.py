@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from controller.bench.planner import run
+from vrc.controller.bench.planner import run
 
 
 def test_bench_planner_reports_the_issue_figures():

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from vrc.planner.blend import BlendKind, join
+from vrc.planner.cartesian import plan_cartesian
+from vrc.planner.errors import InvalidMoveError
+from vrc.planner.joint import plan_ptp
+from vrc.planner.laws import MotionLaw
+from vrc.planner.request import Fly, FlyType, Interpolation, Move
+from vrc.planner.segment import JointState
 
-from planner.blend import BlendKind, join
-from planner.cartesian import plan_cartesian
-from planner.errors import InvalidMoveError
-from planner.joint import plan_ptp
-from planner.laws import MotionLaw
-from planner.request import Fly, FlyType, Interpolation, Move
-from planner.segment import JointState
 from tests.planner.conftest import ready, robot
 
 RATE = 1000.0

@@ -6,19 +6,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-
-from planner.cartesian import plan_cartesian
-from planner.errors import (
+from vrc.planner.cartesian import plan_cartesian
+from vrc.planner.errors import (
     DegenerateArcError,
     JointLimitError,
     PlannerError,
     SingularityError,
     UnreachableError,
 )
-from planner.joint import plan_ptp
-from planner.laws import MotionLaw
-from planner.request import Interpolation, Move, OrientationType, SpeedOption
-from planner.segment import JointState
+from vrc.planner.joint import plan_ptp
+from vrc.planner.laws import MotionLaw
+from vrc.planner.request import Interpolation, Move, OrientationType, SpeedOption
+from vrc.planner.segment import JointState
+
 from tests.planner.conftest import ready, robot
 
 TOL = 1 + 1e-6

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
-from planner.errors import InvalidMoveError
-from planner.laws import LawLimits, MotionLaw, make_profile
+from vrc.planner.errors import InvalidMoveError
+from vrc.planner.laws import LawLimits, MotionLaw, make_profile
 
 TOL = 1 + 1e-6
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from planner import (
+from vrc.planner import (
     Fly,
     Interpolation,
     JointState,
@@ -16,6 +15,7 @@ from planner import (
     plan_move,
     plan_moves,
 )
+
 from tests.planner.conftest import ROBOTS, ready, robot
 
 

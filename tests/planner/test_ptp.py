@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from planner.errors import InvalidMoveError, JointLimitError
-from planner.joint import joint_limits_for, plan_ptp
-from planner.laws import MotionLaw
-from planner.request import Override
+from vrc.planner.errors import InvalidMoveError, JointLimitError
+from vrc.planner.joint import joint_limits_for, plan_ptp
+from vrc.planner.laws import MotionLaw
+from vrc.planner.request import Override
 
 TOL = 1 + 1e-6
 RATE = 1000.0

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from vrc.planner.errors import InfeasibleError, PlannerError
+from vrc.planner.joint import plan_ptp
+from vrc.planner.laws import LawLimits, MotionLaw, make_profile
+from vrc.planner.scaling import torque_profile, uniform_scaling
+from vrc.planner.topp import SplinePath, time_optimal
 
-from planner.errors import InfeasibleError, PlannerError
-from planner.joint import plan_ptp
-from planner.laws import LawLimits, MotionLaw, make_profile
-from planner.scaling import torque_profile, uniform_scaling
-from planner.topp import SplinePath, time_optimal
 from tests.planner.conftest import ready, robot
 
 
@@ -148,9 +148,9 @@ def test_uniform_scaling_speeds_up_a_slow_trajectory():
 
 
 def test_time_optimal_on_a_slowed_linear_move_stays_on_the_line_and_is_faster():
-    from planner.cartesian import plan_cartesian
-    from planner.request import Interpolation, Move
-    from planner.segment import JointState
+    from vrc.planner.cartesian import plan_cartesian
+    from vrc.planner.request import Interpolation, Move
+    from vrc.planner.segment import JointState
 
     r = robot("puma560")
     q0 = ready(r)

@@ -15,14 +15,13 @@ import os
 import time
 
 import can
+import canopen
 import numpy as np
 import pytest
+from vrc.drives import cia402, eds
 
 pytestmark = [pytest.mark.vcan, pytest.mark.usefixtures("vcan0")]
 
-canopen = pytest.importorskip("canopen")
-cia402 = pytest.importorskip("drives.cia402", reason="drives.cia402 not available yet (issue 5)")
-eds = pytest.importorskip("drives.eds", reason="drives.eds not available yet (issue 5)")
 EmcyCode, Obj, EDS_PATH = cia402.EmcyCode, cia402.Obj, eds.EDS_PATH
 
 NODE = 1

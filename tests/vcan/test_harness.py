@@ -43,11 +43,13 @@ def sentinel_qemu(tmp_path: Path) -> tuple[Path, Path]:
 
 
 def test_bogus_kernel_fails_clearly_without_booting(tmp_path, sentinel_qemu, capsys):
+    # Every other prerequisite is given (a stand-in busybox too), so the verdict is about the
+    # kernel whatever this host has installed.
     qemu, marker = sentinel_qemu
     bogus = tmp_path / "no-such-vmlinuz"
     code = harness.main(
         ["--mode", "guest", "--kernel", str(bogus), "--qemu", str(qemu),
-         "--results", str(tmp_path / "r"), "--quiet"]
+         "--busybox", str(qemu), "--results", str(tmp_path / "r"), "--quiet"]
     )  # fmt: skip
     out = capsys.readouterr().out
     assert code == harness.Outcome.PREREQUISITE

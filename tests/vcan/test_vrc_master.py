@@ -17,12 +17,12 @@ import time
 import can
 import numpy as np
 import pytest
+import vrc.controller.master as master_mod
+import vrc.controller.servo as servo
 from can.interfaces.socketcan import SocketcanBus
 
 pytestmark = [pytest.mark.vcan, pytest.mark.usefixtures("vcan0")]
 
-master_mod = pytest.importorskip("controller.master", reason="controller.master not available")
-servo = pytest.importorskip("controller.servo", reason="controller.servo not available")
 
 GUEST = os.environ.get("VRC_VCAN_GUEST") == "1"
 CYCLE_S = 0.010
@@ -140,7 +140,7 @@ def test_vrc_run_can_log_matches_candump(vcan0, candump, sniffer, tmp_path):
     program.write_text(SHORT_PROGRAM)
     own_log = tmp_path / "vrc.log"
     proc = subprocess.run(
-        [sys.executable, "-m", "controller.cli", "run", str(program), "--bus",
+        [sys.executable, "-m", "vrc.controller.cli", "run", str(program), "--bus",
          f"socketcan:{vcan0}", "--can-log", str(own_log), "--json"],
         capture_output=True, text=True, timeout=DEADLINE_S * 3, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
