@@ -69,7 +69,8 @@ class StatementHandle:
 def start_statement(rt, text: str, program_name: str) -> StatementHandle:
     """Parse, check and compile ``text`` for ``rt`` (see ``Runtime.execute_statement``)."""
     from vrc.interpreter.checker import check
-    from vrc.interpreter.compiler import _Compiler, _ExitCycle, _Return, _Scope
+    from vrc.interpreter.compile_base import _ExitCycle, _Return, _Scope
+    from vrc.interpreter.compiler import _Compiler
     from vrc.interpreter.parser import parse_statement
     from vrc.interpreter.runtime import ProgramRun
 

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from vrc.interpreter import ast as A
-from vrc.interpreter.compiler import _SLICE_YIELD
+from vrc.interpreter.compile_base import _SLICE_YIELD
 from vrc.interpreter.errors import PdlRuntimeError, Span
 from vrc.interpreter.immediate import StatementHandle
 from vrc.interpreter.ports import ArmPort, IoPort
@@ -256,7 +256,7 @@ class Runtime:
             self.io.write(port, index, False)
 
     def _scan(self, run: ProgramRun) -> None:
-        from vrc.interpreter.compiler import scan_condition
+        from vrc.interpreter.compile_cond import scan_condition
 
         line = run.line  # a function called by a WHEN expression does not move the program
         depth = len(run.stack)

@@ -1,0 +1,430 @@
+"""Blocks, control flow, routine calls, DELAY / WAIT FOR, semaphores, PULSE and the program
+statements (ACTIVATE, DEACTIVATE, PAUSE, UNPAUSE).
+"""
+
+
+from __future__ import annotations
+
+from vrc.interpreter import ast as A
+from vrc.interpreter.compile_base import (
+    _SLICE_YIELD,
+    INT_MAX,
+    INT_MIN,
+    Frame,
+    RoutineInfo,
+    _as_gen,
+    _drain,
+    _err,
+    _ExitCycle,
+    _Goto,
+    _init_locals,
+    _int_of,
+    _is_designator,
+    _noop,
+    _Return,
+    _Scope,
+    _slice_pred,
+    _tick,
+    _unsupported,
+    type_name,
+)
+from vrc.interpreter.errors import Frame as StackFrame
+from vrc.interpreter.errors import PdlRuntimeError, Span
+from vrc.interpreter.sysvars import PORTS, SYSVARS
+from vrc.interpreter.values import (
+    Semaphore,
+    format_value,
+)
+
+
+class StmtMixin:
+    """Compiles statement lists and the general statements."""
+
+    def block(self, stmts: tuple, scope: _Scope):
+        """Compile a statement list to ``(waits, fn)``.
+
+        Outside condition actions every block is a generator that marks each statement it
+        starts (``run.line``, for :meth:`Runtime.current_line`) and, when the program is in
+        single-step mode, ends the time slice before each statement after the first one of a
+        step (see :meth:`ProgramRun.run`). Condition actions never wait and stay plain calls.
+        """
+        body = [s for s in stmts if not isinstance(s, A.CycleMark)]
+        compiled = [self.stmt(s, scope) for s in body]
+        labels = {}
+        for k, s in enumerate(body):
+            if isinstance(s, A.Label):
+                labels[s.name.upper()] = k
+        waits = any(w for w, _ in compiled)
+        fns = tuple(f for _, f in compiled)
+        kinds = tuple(w for w, _ in compiled)
+        lines = tuple(s.span.line for s in body)
+        n = len(fns)
+        if self.in_action and not waits:
+            if not labels:
+                if n == 1:
+                    return False, fns[0]
+
+                def blk(fr):
+                    for f in fns:
+                        f(fr)
+
+                return False, blk
+
+            def blk_goto(fr):
+                i = 0
+                while i < n:
+                    try:
+                        while i < n:
+                            fns[i](fr)
+                            i += 1
+                    except _Goto as g:
+                        if g.label.upper() not in labels:
+                            raise
+                        i = labels[g.label.upper()]
+                        _tick(fr)
+
+            return False, blk_goto
+
+        def gblk(fr):
+            run = fr.run
+            i = 0
+            while i < n:
+                try:
+                    while i < n:
+                        if run.stepping:
+                            if run.step_taken:
+                                yield _SLICE_YIELD  # one statement per step in single-step
+                            run.step_taken = True
+                        run.line = lines[i]
+                        if kinds[i]:
+                            yield from fns[i](fr)
+                        else:
+                            fns[i](fr)
+                        i += 1
+                except _Goto as g:
+                    if g.label.upper() not in labels:
+                        raise
+                    i = labels[g.label.upper()]
+                    fr.rt.slice_left -= 1
+                    if fr.rt.slice_left <= 0:
+                        yield _slice_pred()
+
+        return True, gblk
+
+    def stmt(self, s, scope: _Scope):
+        method = getattr(self, "s_" + type(s).__name__)
+        return method(s, scope)
+
+    def s_Label(self, s, scope):
+        return False, _noop
+
+    def s_Assign(self, s: A.Assign, scope):
+        if isinstance(s.value, A.Call) and self._user_routine(s.value.name) is not None:
+            call = self._call_gen(s.value.name, s.value.args, s.value.span, scope)
+            setter = self.setter(s.target, scope)
+
+            def assign_call(fr):
+                result = yield from call(fr)
+                setter(fr, result)
+
+            return True, assign_call
+        val = self.expr(s.value, scope)
+        setter = self.setter(s.target, scope)
+        return False, lambda fr: setter(fr, val(fr))
+
+    def s_CallStmt(self, s: A.CallStmt, scope):
+        info = self._user_routine(s.name)
+        if info is not None:
+            call = self._call_gen(s.name, s.args, s.span, scope)
+            if self.in_action:
+                return False, lambda fr: fr.run.interrupt(_drain(call(fr)))
+            return True, lambda fr: _drain(call(fr))
+        fn = self.builtin_call(s.name, s.args, s.span, scope, statement=True)
+        return False, fn
+
+    def s_If(self, s: A.If, scope):
+        cond = self.cond(s.cond, scope, "IF")
+        tw, tfn = self.block(s.then, scope)
+        ew, efn = self.block(s.orelse, scope)
+        if not (tw or ew):
+            return False, lambda fr: tfn(fr) if cond(fr) else efn(fr)
+        tg, eg = _as_gen(tw, tfn), _as_gen(ew, efn)
+
+        def if_gen(fr):
+            if cond(fr):
+                yield from tg(fr)
+            else:
+                yield from eg(fr)
+
+        return True, if_gen
+
+    def s_Select(self, s: A.Select, scope):
+        sel = self.expr(s.expr, scope)
+        cases = []
+        for c in s.cases:
+            vals = [self.expr(v, scope) for v in c.values]
+            w, fn = self.block(c.body, scope)
+            cases.append((vals, _as_gen(w, fn)))
+        ow, ofn = self.block(s.orelse or (), scope)
+        orelse = _as_gen(ow, ofn)
+        has_else = s.orelse is not None
+        span = s.span
+
+        def select(fr):
+            v = sel(fr)
+            for vals, body in cases:
+                for f in vals:
+                    if f(fr) == v:
+                        yield from body(fr)
+                        return
+            if not has_else:
+                raise _err(f"no CASE matches the value {format_value(v)} of SELECT", span)
+            yield from orelse(fr)
+
+        return True, select
+
+    def s_For(self, s: A.For, scope):
+        start, stop = self.expr(s.start, scope), self.expr(s.stop, scope)
+        get = self.expr(A.Name(s.var, s.var_span), scope)
+        setv = self.setter(A.Name(s.var, s.var_span), scope)
+        w, body = self.block(s.body, scope)
+        step = -1 if s.down else 1
+        span = s.span
+        gbody = _as_gen(w, body)
+
+        def for_gen(fr):
+            a, b = _int_of(start(fr), span), _int_of(stop(fr), span)
+            setv(fr, a)
+            rt = fr.rt
+            while (get(fr) <= b) if step > 0 else (get(fr) >= b):
+                yield from gbody(fr)
+                nxt = get(fr) + step
+                if not INT_MIN <= nxt <= INT_MAX:
+                    return
+                setv(fr, nxt)
+                rt.slice_left -= 1
+                if rt.slice_left <= 0:
+                    yield _slice_pred()
+
+        return True, for_gen
+
+    def s_While(self, s: A.While, scope):
+        cond = self.cond(s.cond, scope, "WHILE")
+        w, body = self.block(s.body, scope)
+        if not w:
+            def while_fast(fr):
+                rt = fr.rt
+                while cond(fr):
+                    body(fr)
+                    rt.slice_left -= 1
+                    if rt.slice_left <= 0:
+                        yield _slice_pred()
+
+            return True, while_fast
+        gbody = _as_gen(w, body)
+
+        def while_gen(fr):
+            rt = fr.rt
+            while cond(fr):
+                yield from gbody(fr)
+                rt.slice_left -= 1
+                if rt.slice_left <= 0:
+                    yield _slice_pred()
+
+        return True, while_gen
+
+    def s_Repeat(self, s: A.Repeat, scope):
+        cond = self.cond(s.cond, scope, "UNTIL")
+        w, body = self.block(s.body, scope)
+        gbody = _as_gen(w, body)
+
+        def repeat(fr):
+            rt = fr.rt
+            while True:
+                yield from gbody(fr)
+                if cond(fr):
+                    return
+                rt.slice_left -= 1
+                if rt.slice_left <= 0:
+                    yield _slice_pred()
+
+        return True, repeat
+
+    def s_Goto(self, s: A.Goto, scope):
+        label, span = s.label, s.span
+
+        def goto(fr):
+            raise _Goto(label, span)
+
+        return False, goto
+
+    def s_Return(self, s: A.Return, scope):
+        val = self.expr(s.value, scope) if s.value is not None else None
+
+        def ret(fr):
+            raise _Return(val(fr) if val is not None else None)
+
+        return False, ret
+
+    def s_ExitCycle(self, s, scope):
+        def exit_cycle(fr):
+            raise _ExitCycle()
+
+        return False, exit_cycle
+
+    def s_Delay(self, s: A.Delay, scope):
+        ms = self.expr(s.ms, scope)
+        span = s.span
+
+        def delay(fr):
+            d = ms(fr)
+            if type(d) not in (int, float) or d < 0:
+                raise _err(f"DELAY needs a non-negative number of ms, not {format_value(d)}", span)
+            rt = fr.rt
+            end = rt.now + d / 1000.0 - 1e-9
+            if rt.now < end:
+                yield lambda: rt.now >= end
+
+        return True, delay
+
+    def s_WaitFor(self, s: A.WaitFor, scope):
+        cond = self.cond(s.cond, scope, "WAIT FOR")
+
+        def wait_for(fr):
+            if not cond(fr):
+                yield lambda: cond(fr)
+
+        return True, wait_for
+
+    def s_SemStmt(self, s: A.SemStmt, scope):
+        get = self.expr(s.sem, scope)
+        span, op = s.span, s.op
+
+        def sem_of(fr) -> Semaphore:
+            v = get(fr)
+            if not isinstance(v, Semaphore):
+                raise _err(f"{op} needs a SEMAPHORE, not {type_name(v)}", span)
+            return v
+
+        if op is A.SemOp.WAIT:
+            def wait(fr):
+                sem = sem_of(fr)
+                while sem.count <= 0:
+                    yield lambda: sem.count > 0
+                sem.count -= 1
+
+            return True, wait
+        if op is A.SemOp.SIGNAL:
+            def signal(fr):
+                sem_of(fr).count += 1
+
+            return False, signal
+
+        def cancel(fr):
+            sem_of(fr).count = 0
+
+        return False, cancel
+
+    def s_Pulse(self, s: A.Pulse, scope):
+        port, index = self._port_target(s.target, scope, s.span)
+        ms = self.expr(s.ms, scope)
+        span = s.span
+
+        def pulse(fr):
+            fr.rt.pulse(port, _int_of(index(fr), span), float(ms(fr)))
+
+        return False, pulse
+
+    def _port_target(self, e, scope, span):
+        if (isinstance(e, A.Index) and isinstance(e.base, A.SysVar) and e.base.name in PORTS
+                and len(e.indices) == 1):
+            return e.base.name, self.expr(e.indices[0], scope)
+        raise PdlRuntimeError("PULSE needs an output port such as $DOUT[n]", span)
+
+    def s_ProgStmt(self, s: A.ProgStmt, scope):
+        progs, op, span = s.progs, s.op, s.span
+        me = self.cp.name
+
+        def prog_stmt(fr):
+            rt = fr.rt
+            names = progs or (me,)
+            for p in names:
+                if op is A.ProgOp.ACTIVATE:
+                    rt.activate(p, span)
+                elif op is A.ProgOp.DEACTIVATE:
+                    rt.deactivate(p)
+                else:
+                    rt.set_paused(p, op is A.ProgOp.PAUSE)
+
+        if op is A.ProgOp.PAUSE and not progs:
+            def pause_self(fr):
+                fr.run.paused = True
+                yield _slice_pred()
+
+            return True, pause_self
+        if op is A.ProgOp.DEACTIVATE and not progs:
+            def stop_self(fr):
+                raise _Return(None)
+
+            return False, stop_self
+        return False, prog_stmt
+
+    def s_CycleMark(self, s, scope):
+        return False, _noop
+
+    def _is_variable(self, a, scope) -> bool:
+        """True when ``a`` designates a variable (constants and ports are passed by value)."""
+        while isinstance(a, A.Index | A.Field):
+            a = a.base
+        if isinstance(a, A.Name):
+            key = a.name.upper()
+            return key in scope.local_index or key in self.cp.cells
+        return isinstance(a, A.SysVar) and a.name in SYSVARS and not SYSVARS[a.name].read_only
+
+    def _user_routine(self, name: str) -> RoutineInfo | None:
+        return self.cp.routines.get(name.upper())
+
+    def _call_gen(self, name: str, args, span: Span, scope):
+        key = name.upper()
+        info = self.cp.routines[key]
+        argfns = []
+        writeback = []
+        for i, a in enumerate(args):
+            argfns.append(self.expr(a, scope))
+            if _is_designator(a) and self._is_variable(a, scope):
+                writeback.append((i, self.setter(a, scope)))
+        rt = self.rt
+        nparams = len(info.node.params)
+        nargs = len(args)
+
+        def call(fr):
+            if info.body is None:
+                raise _unsupported(f"routine {name} (declared EXPORTED FROM "
+                                   f"{info.node.exported_from}, not loaded)", span)
+            if nargs != nparams:
+                raise _err(f"{name} takes {nparams} arguments, {nargs} given", span)
+            new = Frame(fr.run, info.nloc)
+            loc = new.loc
+            for i, f in enumerate(argfns):
+                loc[i] = info.ptypes[i].coerce(f(fr), span)
+            _init_locals(info, loc)
+            result = None
+            try:
+                yield from info.body(new)
+            except _Return as r:
+                result = r.value
+            except PdlRuntimeError as exc:
+                exc.stack = (StackFrame(name, span), *exc.stack)
+                raise
+            except RecursionError:
+                raise _err(f"recursion too deep in {name}", span) from None
+            for i, setter in writeback:
+                setter(fr, loc[i])
+            if info.is_func:
+                if result is None:
+                    raise _err(f"function {name} ended without RETURN(value)", span)
+                result = info.local_types["$RESULT"].coerce(result, span)
+            return result
+
+        del rt
+        return call
