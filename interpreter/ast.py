@@ -111,8 +111,39 @@ class JntLit:
     span: Span
 
 
+class EventType(StrEnum):
+    """Events that only a WHEN condition can test (besides port edges and motion events)."""
+
+    ERRORCLASS = "ERRORCLASS"  # an error of a class (EC_PROG, ...) occurred [BY prog]
+    ERRORNUM = "ERRORNUM"  # error number n occurred [BY prog]
+    EVENT = "EVENT"  # user event n was signalled (SIGNAL EVENT n) [BY prog | ANY]
+    HOLD = "HOLD"  # the HOLD button / statement [BY prog]
+    SEGMENT_WAIT = "SEGMENT WAIT"  # a MOVE ALONG path waits at a node with $SEG_WAIT
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """``ERRORCLASS c``, ``ERRORNUM n``, ``EVENT n``, ``HOLD`` (each ``[BY prog, ...]``) or
+    ``SEGMENT WAIT path``: an event term of a WHEN condition, combinable with AND / OR like
+    a port edge. ``arg`` is the number (ERRORNUM, EVENT) or the path (SEGMENT WAIT); ``name``
+    the error class; ``by`` the program names as written (``ANY`` kept as a name)."""
+
+    kind: EventType
+    arg: Expr | None
+    name: str | None
+    by: tuple[str, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class OpenDim:
+    """``*`` as an array bound: ``ARRAY[*] OF REAL``, an open-array routine parameter."""
+
+    span: Span
+
+
 Expr = IntLit | RealLit | StrLit | Name | SysVar | Index | Field | Call | Paren | Unary | Binary
-Expr = Expr | Edge | JntLit
+Expr = Expr | Edge | JntLit | Event
 
 # ------------------------------------------------------------------ types
 
@@ -129,7 +160,7 @@ class SimpleType:
 
 @dataclass(frozen=True, slots=True)
 class ArrayType:
-    dims: tuple[Expr, ...]
+    dims: tuple[Expr | OpenDim, ...]  # OpenDim only in routine parameters
     elem: TypeRef
     span: Span
 
@@ -262,6 +293,21 @@ class SemStmt:
     span: Span
 
 
+class SignalKind(StrEnum):
+    EVENT = "EVENT"
+    SEGMENT = "SEGMENT"
+
+
+@dataclass(frozen=True, slots=True)
+class SignalStmt:
+    """``SIGNAL EVENT n`` (raises user event n for WHEN EVENT n) or ``SIGNAL SEGMENT path``
+    (lets a MOVE ALONG waiting at a node with ``$SEG_WAIT`` go on)."""
+
+    kind: SignalKind
+    arg: Expr
+    span: Span
+
+
 @dataclass(frozen=True, slots=True)
 class WriteItem:
     expr: Expr
@@ -303,6 +349,7 @@ class MoveKind(StrEnum):
     AWAY = "AWAY"
     NEAR = "NEAR"
     RELATIVE = "RELATIVE"
+    ABOUT = "ABOUT"  # MOVE ABOUT vec BY angle IN TOOL|UFRAME|BASE: rotate the tool about vec
     ALONG = "ALONG"
 
 
@@ -331,8 +378,8 @@ class Move:
     interp: str | None  # 'JOINT' | 'LINEAR' | 'CIRCULAR' | None ($MOVE_TYPE decides)
     target: Expr
     via: Expr | None
-    by: Expr | None  # NEAR ... BY d
-    frame: str | None  # RELATIVE ... IN TOOL|UFRAME|BASE
+    by: Expr | None  # NEAR ... BY d (mm); ABOUT ... BY angle (degrees)
+    frame: str | None  # RELATIVE / ABOUT ... IN TOOL|UFRAME|BASE
     path_range: tuple[Expr, Expr | None] | None
     advance: bool
     withs: tuple[WithAssign | WithCond, ...]
@@ -343,11 +390,12 @@ class EventKind(StrEnum):
     BOOL = "BOOL"
     AT_START = "AT START"
     AT_END = "AT END"
+    AT_VIA = "AT VIA"  # the motion passes its VIA point (CIRCULAR) or a path node
     TIME_AFTER_START = "TIME AFTER START"
     TIME_BEFORE_END = "TIME BEFORE END"
     DISTANCE_AFTER_START = "DISTANCE AFTER START"
     DISTANCE_BEFORE_END = "DISTANCE BEFORE END"
-    OTHER = "OTHER"  # ERRORCLASS / ERRORNUM / EVENT / HOLD events: accepted, not emulated
+    OTHER = "OTHER"  # no longer produced by the parser: those events are Event expressions
 
 
 @dataclass(frozen=True, slots=True)
@@ -395,6 +443,7 @@ class ArmStmt:
     op: ArmOp
     arms: tuple[Expr, ...]
     span: Span
+    all_arms: bool = False  # CANCEL ALL FOR ALL
 
 
 class ProgOp(StrEnum):
@@ -434,7 +483,7 @@ class CloseFile:
 
 Stmt = Assign | CallStmt | If | Select | For | While | Repeat | Goto | Label | Return | ExitCycle
 Stmt = Stmt | CycleMark | Delay | WaitFor | SemStmt | Write | Read | Hand | Move | ConditionDef
-Stmt = Stmt | CondStmt | ArmStmt | ProgStmt | Pulse | OpenFile | CloseFile
+Stmt = Stmt | CondStmt | ArmStmt | ProgStmt | Pulse | OpenFile | CloseFile | SignalStmt
 
 # ------------------------------------------------------------------ declarations
 
@@ -502,6 +551,14 @@ class ProgAttr:
 
 
 @dataclass(frozen=True, slots=True)
+class Import:
+    """``IMPORT 'prog'``: prog's exported names are usable here."""
+
+    name: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class Program:
     name: str
     attrs: tuple[ProgAttr, ...]
@@ -515,3 +572,4 @@ class Program:
     end_name: str
     end_span: Span
     span: Span
+    import_decls: tuple[Import, ...] = ()  # the IMPORT clauses with their spans

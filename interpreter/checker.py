@@ -6,11 +6,14 @@ conditions that are not BOOLEAN, MOVE destinations that are not positions), rout
 built-in arity, assignment to a CONST or a read-only system variable, GOTO to a missing label,
 MOVE in a NOHOLD program and a program name that differs from the file name (warning).
 Predefined PDL2 names vrc does not emulate, and names an absent EXPORTED FROM program would
-provide, are warnings.
+provide, are warnings. ``IMPORT 'prog'`` brings in the exported names of ``prog`` when that
+program is given to :func:`check` (``imported``); when it is absent, a name declared nowhere may
+come from it, so it is a warning naming the unresolved IMPORT (an error only when reached).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import PurePath
 
 from vrc.interpreter import ast as A
@@ -33,18 +36,33 @@ class _Sym:
         self.kind, self.type, self.span, self.routine = kind, type_, span, routine
 
 
+# WHEN events that vrc emulates; the others are accepted with a warning (error when enabled).
+EMULATED_EVENTS = frozenset({A.EventType.EVENT})
+
+
 def check(program: A.Program, file: str | None = None,
-          known_programs: frozenset[str] = frozenset()) -> list[Diagnostic]:
-    """Check ``program``; ``file`` is the path it came from (for the name check)."""
-    c = _Checker(program, known_programs)
+          known_programs: frozenset[str] = frozenset(),
+          imported: Mapping[str, A.Program] | None = None) -> list[Diagnostic]:
+    """Check ``program``; ``file`` is the path it came from (for the name check).
+
+    ``known_programs``: names of the other programs present (EXPORTED FROM, ACTIVATE);
+    ``imported``: the parsed programs present for its ``IMPORT 'name'`` clauses, by name
+    (any case); an IMPORT not in it is unresolved.
+    """
+    c = _Checker(program, known_programs, imported or {})
     c.run(file)
     return sorted(c.diags, key=lambda d: (d.span.line, d.span.col, d.severity != Severity.ERROR))
 
 
 class _Checker:
-    def __init__(self, program: A.Program, known: frozenset[str]):
+    def __init__(self, program: A.Program, known: frozenset[str],
+                 imported: Mapping[str, A.Program]):
         self.p = program
         self.known = {k.upper() for k in known}
+        self.imported = {k.upper(): v for k, v in imported.items()}
+        self.known.update(self.imported)
+        # IMPORT clauses whose program is absent: undeclared names may come from them
+        self.unresolved = [i for i in program.import_decls if i.name.upper() not in self.imported]
         self.diags: list[Diagnostic] = []
         self.globals: dict[str, _Sym] = {}
         self.types: dict[str, A.RecordDecl] = {}
@@ -74,18 +92,62 @@ class _Checker:
             return
         table[key] = sym
 
+    def maybe_imported(self, what: str, span: Span) -> bool:
+        """A name declared nowhere: a warning (True) when an unresolved IMPORT may provide it."""
+        if not self.unresolved:
+            return False
+        imp = self.unresolved[0]
+        more = f" (or {len(self.unresolved) - 1} more)" if len(self.unresolved) > 1 else ""
+        self.warning(f"{what} is not declared here; it may come from IMPORT '{imp.name}' (line "
+                     f"{imp.span.line}){more}, which is not present (an error if reached)", span)
+        return True
+
+    def import_names(self) -> None:
+        """Declare the exported names of the IMPORTed programs that are present."""
+        for imp in self.p.import_decls:
+            other = self.imported.get(imp.name.upper())
+            if other is None or other is self.p:
+                continue
+            owner = other.name.upper()
+
+            def exported(frm, glob=False, owner=owner):
+                return glob or (frm is not None and frm.upper() == owner)
+
+            for t in other.types:
+                self.types.setdefault(t.name.upper(), t)
+            sub = _Checker(other, frozenset(), {})
+            sub.types = dict(self.types)
+            for v in other.vars:
+                if exported(v.exported_from, v.is_global) and v.name.upper() not in self.globals:
+                    self.globals[v.name.upper()] = _Sym("var", sub.vtype(v.type), v.span)
+            for r in other.routines:
+                if exported(r.exported_from) and r.name.upper() not in self.globals:
+                    ret = sub.vtype(r.ret) if r.ret is not None else T.UNKNOWN
+                    self.globals[r.name.upper()] = _Sym("routine", ret, r.span, r)
+
+    def decl_type(self, t: A.TypeRef) -> VType:
+        """The type of a declared variable or function result: no open bounds."""
+        if isinstance(t, A.ArrayType):
+            for d in t.dims:
+                if isinstance(d, A.OpenDim):
+                    self.error("ARRAY[*] (an open array) is only allowed for a routine parameter",
+                               d.span)
+        return self.vtype(t)
+
     def vtype(self, t: A.TypeRef) -> VType:
         if isinstance(t, A.ArrayType):
             return T.ARRAY
         if isinstance(t, A.PathType):
-            if t.node.upper() not in self.types:
+            if t.node.upper() not in self.types and not self.maybe_imported(
+                    f"node type {t.node}", t.span):
                 self.error(f"undeclared node type {t.node}", t.span)
             return T.PATH
         if t.name in _SIMPLE:
             return _SIMPLE[t.name]
         if t.name in self.types:
             return T.RECORD
-        self.error(f"undeclared type {t.name}", t.span)
+        if not self.maybe_imported(f"type {t.name}", t.span):
+            self.error(f"undeclared type {t.name}", t.span)
         return T.UNKNOWN
 
     def run(self, file: str | None) -> None:
@@ -99,10 +161,12 @@ class _Checker:
             if t.name.upper() in self.types:
                 self.error(f"duplicate declaration of type {t.name}", t.span)
             self.types[t.name.upper()] = t
+        self.import_names()  # imported names first; the program's own declarations win
+        imported_globals, self.globals = self.globals, {}
         for c in p.consts:
             self.declare(self.globals, c.name, _Sym("const", self.infer(c.value, {}), c.span))
         for v in p.vars:
-            self.declare(self.globals, v.name, _Sym("var", self.vtype(v.type), v.span))
+            self.declare(self.globals, v.name, _Sym("var", self.decl_type(v.type), v.span))
             if v.init is not None:
                 self.assignable(self.vtype(v.type), self.infer(v.init, {}), v.init.span)
             if v.exported_from is not None and v.exported_from.upper() not in (
@@ -110,8 +174,10 @@ class _Checker:
                 self.warning(f"{v.name} is provided by program {v.exported_from}, which is "
                              "not present", v.span)
         for r in p.routines:
-            ret = self.vtype(r.ret) if r.ret is not None else None
+            ret = self.decl_type(r.ret) if r.ret is not None else None
             self.declare(self.globals, r.name, _Sym("routine", ret or T.UNKNOWN, r.span, r))
+        for k, sym in imported_globals.items():
+            self.globals.setdefault(k, sym)
             if r.body is None and r.exported_from and r.exported_from.upper() not in (
                     p.name.upper(), *self.known):
                 self.warning(f"routine {r.name} is provided by program {r.exported_from}, "
@@ -128,7 +194,7 @@ class _Checker:
             for c in r.consts:
                 self.declare(local, c.name, _Sym("const", self.infer(c.value, local), c.span))
             for v in r.vars:
-                self.declare(local, v.name, _Sym("var", self.vtype(v.type), v.span))
+                self.declare(local, v.name, _Sym("var", self.decl_type(v.type), v.span))
             self.block(r.body, local, r)
         self.block(p.body, {}, None)
 
@@ -213,6 +279,14 @@ class _Checker:
             self.numeric(s.ms, local, "DELAY")
         elif isinstance(s, A.WaitFor):
             self.boolean(s.cond, local, "WAIT FOR")
+        elif isinstance(s, A.SignalStmt):
+            if s.kind is A.SignalKind.EVENT:
+                self.numeric(s.arg, local, "SIGNAL EVENT")
+            else:
+                pt = self.infer(s.arg, local)
+                if pt not in (T.PATH, T.UNKNOWN):
+                    self.error(f"SIGNAL SEGMENT needs a PATH, not {pt}", s.arg.span)
+                self.warning("SIGNAL SEGMENT is not emulated in vrc", s.span)
         elif isinstance(s, A.SemStmt):
             st = self.infer(s.sem, local)
             if st not in (T.SEMAPHORE, T.UNKNOWN):
@@ -225,8 +299,6 @@ class _Checker:
                 for e in (it.width, it.prec):
                     if e is not None:
                         self.numeric(e, local, "width")
-            if isinstance(s, A.Read):
-                self.warning("READ is not emulated in vrc", s.span)
         elif isinstance(s, A.Hand):
             self.numeric(s.hand, local, "HAND")
         elif isinstance(s, A.Move):
@@ -259,9 +331,16 @@ class _Checker:
             for name in s.progs:
                 if name.upper() not in self.known and name.upper() != self.p.name.upper():
                     self.warning(f"program {name} is not present", s.span)
-        elif isinstance(s, A.OpenFile | A.CloseFile):
-            self.warning(f"{'OPEN' if isinstance(s, A.OpenFile) else 'CLOSE'} FILE is not "
-                         "emulated in vrc", s.span)
+        elif isinstance(s, A.OpenFile):
+            self.infer(s.lun, local)
+            for a in s.args:
+                self.infer(a, local)
+            for w in s.withs:
+                if isinstance(w, A.WithAssign):
+                    self.assignable(self.target(w.target, local), self.infer(w.value, local),
+                                    w.value.span)
+        elif isinstance(s, A.CloseFile):
+            self.infer(s.lun, local)
         elif isinstance(s, A.ArmStmt):
             for a in s.arms:
                 self.numeric(a, local, "ARM")
@@ -279,6 +358,10 @@ class _Checker:
             self.error(f"MOVE AWAY needs a distance, not {tt}", s.target.span)
         if s.kind is A.MoveKind.ALONG and tt not in (T.PATH, T.UNKNOWN):
             self.error(f"MOVE ALONG needs a PATH, not {tt}", s.target.span)
+        if s.kind is A.MoveKind.ABOUT:
+            if tt not in (T.VECTOR, T.UNKNOWN):
+                self.error(f"MOVE ABOUT needs a VECTOR axis, not {tt}", s.target.span)
+            self.numeric(s.by, local, "MOVE ABOUT angle")
         if s.via is not None:
             vt = self.infer(s.via, local)
             if vt not in (T.POSITION, T.JOINTPOS, T.UNKNOWN):
@@ -322,7 +405,7 @@ class _Checker:
             if sym is None:
                 if e.name.upper() in CONSTANTS or is_predefined(e.name, NameKind.CONSTANT):
                     self.error(f"cannot assign to constant {e.name}", e.span)
-                else:
+                elif not self.maybe_imported(f"variable {e.name}", e.span):
                     self.error(f"undeclared variable {e.name}", e.span)
                 return T.UNKNOWN
             if sym.kind == "const":
@@ -372,6 +455,22 @@ class _Checker:
             if not statement and r.ret is None:
                 self.error(f"procedure {name} used as a function", span)
             return sym.type
+        if key == "STR_XTRT" and len(args) == 4:
+            # Real C4G code calls STR_XTRT(src, index, len, dest) as a statement: the substring
+            # goes to dest (vrc runs it as dest := STR_XTRT(src, index, len)).
+            if not statement:
+                self.error("STR_XTRT with 4 arguments is a procedure (the 4th receives the "
+                           "substring); as a function it takes 3", span)
+            else:
+                self.assignable(self.target(args[3], local), T.STRING, args[3].span)
+                for a, what in ((args[0], None), (args[1], "index"), (args[2], "length")):
+                    if what is None:
+                        at = self.infer(a, local)
+                        if at not in (T.STRING, T.UNKNOWN):
+                            self.error(f"STR_XTRT needs a STRING, not {at}", a.span)
+                    else:
+                        self.numeric(a, local, f"STR_XTRT {what}")
+            return T.STRING
         if key in BUILTINS:
             b = BUILTINS[key]
             if not b.min_args <= len(args) <= b.max_args:
@@ -387,7 +486,8 @@ class _Checker:
         if is_predefined(key, NameKind.BUILTIN):
             self.warning(f"built-in routine {name} is not emulated in vrc", span)
             return T.UNKNOWN
-        self.error(f"undeclared routine {name}", span)
+        if not self.maybe_imported(f"routine {name}", span):
+            self.error(f"undeclared routine {name}", span)
         return T.UNKNOWN
 
     def infer(self, e, local, edges: bool = False) -> VType:
@@ -426,7 +526,8 @@ class _Checker:
             if is_predefined(key, NameKind.BUILTIN):
                 self.warning(f"built-in routine {e.name} is not emulated in vrc", e.span)
                 return T.UNKNOWN
-            self.error(f"undeclared name {e.name}", e.span)
+            if not self.maybe_imported(f"name {e.name}", e.span):
+                self.error(f"undeclared name {e.name}", e.span)
             return T.UNKNOWN
         if isinstance(e, A.SysVar):
             return self.sysvar(e)
@@ -468,6 +569,9 @@ class _Checker:
                 self.error("a port edge (+/-) is only allowed in a WHEN condition", e.span)
             self.infer(e.target, local)
             return T.BOOLEAN
+        if isinstance(e, A.Event):
+            self.event(e, local, edges)
+            return T.BOOLEAN
         if isinstance(e, A.Unary):
             t = self.infer(e.operand, local, edges)
             if e.op == "NOT":
@@ -480,6 +584,26 @@ class _Checker:
         if isinstance(e, A.Binary):
             return self.binary(e, local, edges)
         return T.UNKNOWN
+
+    def event(self, e: A.Event, local, in_when: bool) -> None:
+        if not in_when:
+            self.error(f"the event {e.kind} is only allowed in a WHEN condition", e.span)
+        if e.kind in (A.EventType.ERRORNUM, A.EventType.EVENT):
+            self.numeric(e.arg, local, str(e.kind))
+        elif e.kind is A.EventType.SEGMENT_WAIT:
+            pt = self.infer(e.arg, local)
+            if pt not in (T.PATH, T.UNKNOWN):
+                self.error(f"SEGMENT WAIT needs a PATH, not {pt}", e.arg.span)
+        elif e.kind is A.EventType.ERRORCLASS:
+            key = e.name.upper()
+            if key not in CONSTANTS and not is_predefined(key, NameKind.CONSTANT):
+                self.error(f"unknown error class {e.name}", e.span)
+        for prog in e.by:
+            if prog.upper() not in (*self.known, self.p.name.upper(), "ANY"):
+                self.warning(f"program {prog} is not present", e.span)
+        if e.kind not in EMULATED_EVENTS:
+            self.warning(f"the condition event {e.kind} is not emulated in vrc (an error when "
+                         "its condition is enabled)", e.span)
 
     def binary(self, e: A.Binary, local, edges) -> VType:
         a = self.infer(e.left, local, edges)

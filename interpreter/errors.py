@@ -114,9 +114,11 @@ def render(diag: Diagnostic | PdlError, source: str | None = None) -> str:
     span = diag.span
     out = [f"{span.file}:{span.line}:{span.col}: {diag.severity}: {diag.message}"]
     if source is not None and span.line > 0:
-        lines = source.splitlines()
+        # Lines end at "\n" only, as the lexer counts them (str.splitlines would also split at
+        # form feeds and at the Latin-1 byte 0x85, seen in real programs' comments).
+        lines = source.split("\n")
         if span.line <= len(lines):
-            text = lines[span.line - 1].expandtabs(1)
+            text = lines[span.line - 1].rstrip("\r").expandtabs(1)
             start = max(span.col - 1, 0)
             if span.end_line == span.line and span.end_col > span.col:
                 width = span.end_col - span.col

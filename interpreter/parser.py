@@ -341,6 +341,7 @@ class _Builder:
     def program(self, name, *rest):
         attrs: tuple = ()
         imports, consts, types, vars_, routines = [], [], [], [], []
+        import_decls = []
         main = None
         for item in rest:
             if isinstance(item, list):
@@ -350,7 +351,8 @@ class _Builder:
             elif isinstance(item, tuple):
                 tag = item[0]
                 if tag == "import":
-                    imports.append(item[1])
+                    imports.append(item[1].name)
+                    import_decls.append(item[1])
                 elif tag == "const":
                     consts.extend(item[1])
                 elif tag == "type":
@@ -362,7 +364,7 @@ class _Builder:
         _, cycle, body, end_name, end_span = main
         return A.Program(
             str(name), attrs, tuple(imports), tuple(consts), tuple(types), tuple(vars_),
-            tuple(routines), body, cycle, end_name, end_span, self._sp(),
+            tuple(routines), body, cycle, end_name, end_span, self._sp(), tuple(import_decls),
         )
 
     def prog_attrs(self, *attrs):
@@ -375,7 +377,7 @@ class _Builder:
         return A.ProgAttr(str(tok).upper(), None, self._sp())
 
     def import_stmt(self, s):
-        return ("import", _unescape(str(s)[1:-1]))
+        return ("import", A.Import(_unescape(str(s)[1:-1]), self._tsp(s)))
 
     def const_section(self, *decls):
         return ("const", decls)
@@ -442,6 +444,12 @@ class _Builder:
     def array_type(self, dims, elem):
         return A.ArrayType(tuple(dims), elem, self._sp())
 
+    def array_dims(self, *dims):
+        return list(dims)
+
+    def open_dim(self):
+        return A.OpenDim(self._sp())
+
     def path_type(self, name):
         return A.PathType(str(name), self._sp())
 
@@ -498,6 +506,12 @@ class _Builder:
     def label(self, name):
         return A.Label(str(name), self._tsp(name))
 
+    def label_kw_label(self, tok):
+        return A.Label(str(tok), self._tsp(tok))
+
+    def label_kw(self, tok):
+        return tok
+
     def assign(self, target, value):
         return A.Assign(target, value, self._sp())
 
@@ -530,6 +544,12 @@ class _Builder:
 
     def signal_stmt(self, d):
         return A.SemStmt(A.SemOp.SIGNAL, d, self._sp())
+
+    def signal_event(self, e):
+        return A.SignalStmt(A.SignalKind.EVENT, e, self._sp())
+
+    def signal_segment(self, d):
+        return A.SignalStmt(A.SignalKind.SEGMENT, d, self._sp())
 
     def cancel_sem(self, d):
         return A.SemStmt(A.SemOp.CANCEL, d, self._sp())
@@ -579,9 +599,17 @@ class _Builder:
     def cond_ref(self, e):
         return _Part((e,), self._sp())
 
-    def cancel_motion(self, what, arm):
+    def cancel_motion(self, what, arms):
         op = A.ArmOp.CANCEL_ALL if str(what).upper() == "ALL" else A.ArmOp.CANCEL_CURRENT
-        return A.ArmStmt(op, (arm[1],) if arm else (), self._sp())
+        if arms == "all":
+            return A.ArmStmt(op, (), self._sp(), all_arms=True)
+        return A.ArmStmt(op, tuple(arms or ()), self._sp())
+
+    def cancel_for(self, exprs):
+        return exprs
+
+    def cancel_for_all(self):
+        return "all"
 
     def _arm(self, op, arms):
         return A.ArmStmt(op, tuple(arms or ()), self._sp())
@@ -663,7 +691,7 @@ class _Builder:
         return (A.EventKind.BOOL, e)
 
     def when_at(self, point):
-        return (A.EventKind.AT_START if str(point).upper() == "START" else A.EventKind.AT_END, None)
+        return (_AT_EVENTS[str(point).upper()], None)
 
     def when_time(self, e, rel, point):
         after = str(rel).upper() == "AFTER"
@@ -673,8 +701,23 @@ class _Builder:
         after = str(rel).upper() == "AFTER"
         return (A.EventKind.DISTANCE_AFTER_START if after else A.EventKind.DISTANCE_BEFORE_END, e)
 
-    def when_other(self, *_):
-        return (A.EventKind.OTHER, None)
+    def ev_errorclass(self, name, by):
+        return A.Event(A.EventType.ERRORCLASS, None, str(name), by or (), self._sp())
+
+    def ev_errornum(self, e, by):
+        return A.Event(A.EventType.ERRORNUM, e, None, by or (), self._sp())
+
+    def ev_event(self, e, by):
+        return A.Event(A.EventType.EVENT, e, None, by or (), self._sp())
+
+    def ev_hold(self, by):
+        return A.Event(A.EventType.HOLD, None, None, by or (), self._sp())
+
+    def ev_segment_wait(self, path):
+        return A.Event(A.EventType.SEGMENT_WAIT, path, None, (), self._sp())
+
+    def event_by(self, progs):
+        return tuple(str(p) for p in progs)
 
     # ---------------------------------------------------------------- motion
     def move_stmt(self, kw, arm, body, withs):
@@ -701,6 +744,10 @@ class _Builder:
 
     def move_relative(self, interp, vec, frame, advance):
         return self._body(A.MoveKind.RELATIVE, interp, vec, advance, frame=str(frame).upper())
+
+    def move_about(self, interp, vec, angle, frame, advance):
+        return self._body(A.MoveKind.ABOUT, interp, vec, advance, by=angle,
+                          frame=str(frame).upper())
 
     def move_along(self, path, rng, advance):
         return self._body(A.MoveKind.ALONG, None, path, advance, rng=rng)
@@ -794,6 +841,8 @@ class _Builder:
     expr_list = arg_list
 
 
+_AT_EVENTS = {"START": A.EventKind.AT_START, "END": A.EventKind.AT_END, "VIA": A.EventKind.AT_VIA}
+
 _TOKEN_WORDS = {
     "_NL": "end of line", "$END": "end of file", "NAME": "name", "SYSVAR": "system variable",
     "INT": "integer", "REAL": "real", "STRING": "string", "_COMMA": "','",
@@ -869,12 +918,12 @@ def _syntax_error(exc: UnexpectedInput, text: str, file: str) -> PdlSyntaxError:
         ch = text[exc.pos_in_stream] if 0 <= exc.pos_in_stream < len(text) else "?"
         return PdlSyntaxError(f"unexpected character {ch!r}", Span(file, line, col, line, col + 1))
     if isinstance(exc, UnexpectedEOF):
-        lines = text.splitlines() or [""]
+        lines = text.rstrip("\r\n").split("\n")
         n = len(lines)
         return PdlSyntaxError("unexpected end of file", Span(file, n, len(lines[-1]) + 1, n, 0))
     tok = exc.token
     if tok.type == "$END":
-        lines = text.splitlines() or [""]
+        lines = text.rstrip("\r\n").split("\n")
         n = len(lines)
         span = Span(file, n, len(lines[-1]) + 1, n, 0)
         return PdlSyntaxError("unexpected end of file" + _expected(exc.expected), span)
