@@ -22,6 +22,7 @@ from vrc.controller.errors import ControllerError
 from vrc.controller.model.euler import pose_from_pdl
 from vrc.controller.motion import EntryState, MotionQueue, Termination, TermType
 from vrc.interpreter.ports import (
+    ArmData,
     HandAction,
     Interpolation,
     MotionProgress,
@@ -30,7 +31,7 @@ from vrc.interpreter.ports import (
     MoveRequest,
     MoveTarget,
 )
-from vrc.interpreter.values import JointPos, Position, Vector
+from vrc.interpreter.values import UNINIT, JointPos, Position, Vector
 from vrc.planner.cartesian import plan_cartesian
 from vrc.planner.errors import PlannerError
 from vrc.planner.joint import plan_ptp
@@ -172,6 +173,17 @@ class ArmAdapter:
                 if self._on_hand is not None:
                     self._on_hand(h.number, h.action)
 
+    # -- arm data ($NUM_JNT_AXES, $STRK_END_N/P, POS_IN_RANGE, $CRNT_DATA) ----------------------
+    def arm_data(self, arm: int) -> ArmData:
+        """Joint count, joint kinds and stroke ends (degrees) of the arm."""
+        return ArmData(self.robot.dof, (False,) * self.robot.dof,
+                       tuple(math.degrees(v) for v in self.robot.q_min),
+                       tuple(math.degrees(v) for v in self.robot.q_max))
+
+    def is_moving(self, arm: int) -> bool:
+        """True while motion is queued or running."""
+        return not self.queue.idle
+
     # -- holding --------------------------------------------------------------------------------
     def hold(self, arm: int) -> None:
         self.queue.hold()
@@ -208,8 +220,9 @@ class ArmAdapter:
         for node in req.target:
             dest = _node_destination(node)
             sub = _replace_target(req, dest)
+            sub, interp = _node_settings(sub, node, req.interpolation)
             pose, target_q, cnfg = self._target(sub, q, self.robot.fk(q))
-            seg = self._plan_one(sub, req.interpolation, q, pose, target_q, cnfg)
+            seg = self._plan_one(sub, interp, q, pose, target_q, cnfg)
             segments.append(seg)
             q = seg.sample(seg.duration).q
         if not segments:
@@ -315,16 +328,49 @@ def _scale_mm(pose: np.ndarray) -> np.ndarray:
     return out
 
 
+def _node_field(node, key: str):
+    """A field of a path node (a PdlRecord, or a mapping in tests); None when absent or not
+    assigned."""
+    fields = getattr(node, "fields", node)
+    try:
+        value = fields.get(key) if hasattr(fields, "get") else getattr(node, key)
+    except (KeyError, AttributeError):
+        return None
+    return None if value is UNINIT else value
+
+
 def _node_destination(node):
     """$MAIN_POS or $MAIN_JNTP of a path node record."""
     for key in ("$MAIN_POS", "$MAIN_JNTP"):
-        try:
-            value = node.get(key) if hasattr(node, "get") else getattr(node, key)
-        except (KeyError, AttributeError):
-            continue
+        value = _node_field(node, key)
         if value is not None:
             return value
     raise ControllerError("path node has neither $MAIN_POS nor $MAIN_JNTP")
+
+
+#: $MOVE_TYPE values of a path node (JOINT 10, LINEAR 11, CIRCULAR 12; SEG_VIA 13 unplanned)
+_NODE_MOVE_TYPE = {10: Interpolation.JOINT, 11: Interpolation.LINEAR,
+                   12: Interpolation.CIRCULAR}
+
+
+def _node_settings(req: MoveRequest, node, interp: Interpolation):
+    """The request and interpolation of one node: its own $MOVE_TYPE, $LIN_SPD and $SEG_OVR
+    (a % of the programmed speed) take precedence over the MOVE statement's."""
+    from dataclasses import replace
+
+    move_type = _node_field(node, "$MOVE_TYPE")
+    if move_type is not None:
+        if move_type not in _NODE_MOVE_TYPE:
+            raise ControllerError(f"path node $MOVE_TYPE {move_type} is not supported in vrc")
+        interp = _NODE_MOVE_TYPE[move_type]
+    v = req.vars
+    lin_spd = _node_field(node, "$LIN_SPD")
+    seg_ovr = _node_field(node, "$SEG_OVR")
+    if lin_spd is not None:
+        v = replace(v, lin_spd=float(lin_spd))
+    if seg_ovr is not None and 0 < seg_ovr <= 100:
+        v = replace(v, prog_spd_ovr=v.prog_spd_ovr * float(seg_ovr) / 100.0)
+    return replace(req, vars=v), interp
 
 
 def _replace_target(req: MoveRequest, dest) -> MoveRequest:

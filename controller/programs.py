@@ -17,8 +17,12 @@ __all__ = ["load_program"]
 def load_program(path: Path, vars_file: Path | None, arm, io,
                  on_write: Callable[[int, str], None] | None = None,
                  on_cycle: Callable[[str], None] | None = None,
-                 warn: Callable[[str], None] | None = None):
+                 warn: Callable[[str], None] | None = None,
+                 devices=None, others: tuple[Path, ...] = ()):
     """(runtime, program name, {file: source}) for a program file.
+
+    ``devices`` is the runtime's device port (files, sockets, SYS_CALL('ML')); ``others`` are
+    more programs to load beside it (``vrc run MAIN.pdl OTHER.pdl ...``), not activated.
 
     Raises:
         UsageError: the file cannot be read.
@@ -37,9 +41,30 @@ def load_program(path: Path, vars_file: Path | None, arm, io,
     if warn is not None:
         for d in diagnostics:
             warn(render(d, text))
-    runtime = Runtime(arm, io)
+    runtime = Runtime(arm, io, devices=devices)
     runtime.on_write = on_write
     runtime.on_cycle = on_cycle
+    sources = {file: text}
+    loaded = [program]
+    for other in others:
+        try:
+            other_text = read_source(other)
+        except OSError as exc:
+            raise UsageError(f"{other}: cannot read program: {exc.strerror}") from None
+        other_prog, other_diags = check_source(other_text, str(other),
+                                               tuple(p.name for p in loaded))
+        other_errors = [d for d in other_diags if d.severity is Severity.ERROR]
+        if other_errors or other_prog is None:
+            raise ProgramError("\n".join(render(d, other_text)
+                                         for d in other_errors or other_diags))
+        if warn is not None:
+            for d in other_diags:
+                warn(render(d, other_text))
+        loaded.append(other_prog)
+        sources[str(other)] = other_text
+    runtime.sources.update(sources)
+    for p in loaded[1:]:  # the others first: their EXPORTED FROM data gets its owner's type
+        runtime.load(p)
     runtime.load(program)
     name = program.name
     if vars_file is not None:
@@ -53,4 +78,4 @@ def load_program(path: Path, vars_file: Path | None, arm, io,
             raise UsageError(f"{vars_file}: {exc.message}") from None
         except OSError as exc:
             raise UsageError(f"{vars_file}: cannot read variable file: {exc.strerror}") from None
-    return runtime, name, {file: text}
+    return runtime, name, sources

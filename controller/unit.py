@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -117,6 +118,10 @@ class RunOptions:
     blocked_after: float = 10.0  # s without any possible progress → blocked
     inject: tuple[Injection, ...] = ()
     bus: str = "lockstep"  # or "virtual[:NAME]", "socketcan:CHANNEL" (threaded, real time)
+    ud: Path | None = None  # the UD: folder (default: the program's folder)
+    bind: str = "127.0.0.1"  # address NETT: servers listen on
+    port_offset: int = 0  # added to every TCP port a program names
+    programs: tuple[Path, ...] = ()  # more programs loaded beside the main one
 
 
 @dataclass(frozen=True)
@@ -244,6 +249,11 @@ class ControlUnit:
         self._progress_at = 0.0
         self._wall_start = 0.0
         self._injections = sorted(options.inject, key=lambda j: j.at)
+        self.devices = None  # HostDevices once a program is loaded
+        self._paced = False  # paced to the wall clock because a socket is open
+        self._pace_base = 0.0
+        self.program_errors: list = []  # errors of programs that did not stop the run
+        self._report = lambda text: print(text, file=sys.stderr, flush=True)
 
     # -- building -------------------------------------------------------------------------------
     def _make_servo(self):
@@ -347,10 +357,17 @@ class ControlUnit:
 
     def load(self, program: Path, vars_file: Path | None = None) -> None:
         """Parse, check and load a program (and its variable file); activate it."""
+        from vrc.controller.devices import HostDevices
         from vrc.controller.programs import load_program
 
+        opts = self.options
+        ud = opts.ud if opts.ud is not None else Path(program).parent
+        self.devices = HostDevices(ud, opts.bind, opts.port_offset, self._socket_opened)
         self.runtime, self.program_name, self.sources = load_program(
-            program, vars_file, self.arm, self.io, self._on_write, self._on_cycle)
+            program, vars_file, self.arm, self.io, self._on_write, self._on_cycle,
+            devices=self.devices, others=tuple(opts.programs))
+        self.runtime.on_error = self._program_error
+        self.sources = self.runtime.sources  # programs loaded later (SYS_CALL) add theirs
 
     def start_program(self) -> None:
         """Activate the loaded program."""
@@ -362,6 +379,39 @@ class ControlUnit:
     def _on_write(self, lun: int, text: str) -> None:
         if lun == 0:
             self._write(text)
+
+    def _socket_opened(self) -> None:
+        """A program opened a NETT: socket: its peer lives in wall time, so from now on the
+        run is paced to the wall clock (lock-step runs without peers stay as fast as they go)."""
+        if not self._paced and not self.options.realtime:
+            self._report("vrc: a program opened a socket: the run is now paced to the wall "
+                         "clock")
+        self._paced = True
+        self._pace_base = time.perf_counter() - self.time
+
+    def _program_error(self, exc) -> None:
+        """A program stopped on an error while others run on: report it at once."""
+        self.program_errors.append(exc)
+        self._report(self.render_error(exc))
+
+    def _sys_state(self) -> int:
+        """$SYS_STATE as the programs read it: AUTO; drives off (bit 31) or on; START (26) while
+        a program runs and nothing holds it; ALARM (27) after an error or a fault."""
+        from vrc.interpreter.sysvars import (
+            SYS_STATE_ALARM,
+            SYS_STATE_AUTO,
+            SYS_STATE_DRIVES_OFF,
+            SYS_STATE_START,
+        )
+
+        bits = 1 << (SYS_STATE_AUTO - 1)
+        if self.state is UnitState.DRIVES_OFF:
+            bits |= 1 << (SYS_STATE_DRIVES_OFF - 1)
+        if self.state is UnitState.RUNNING:
+            bits |= 1 << (SYS_STATE_START - 1)
+        if self.state in (UnitState.ERROR, UnitState.ESTOP) or self.fault:
+            bits |= 1 << (SYS_STATE_ALARM - 1)
+        return bits
 
     def _on_cycle(self, program: str) -> None:
         self.cycle_marks.append(self.time)
@@ -463,6 +513,7 @@ class ControlUnit:
             self._arm_ovr = ovr
             self.queue.set_override(max(float(ovr), 1.0) / 100.0)
         before = rt.current_line()
+        rt.sys_state = self._sys_state()
         try:
             rt.step(t)
         except Exception as exc:  # PdlError: rendered by the caller
@@ -514,6 +565,8 @@ class ControlUnit:
                         progress(self.time)
                     if opts.realtime:
                         _pace(wall0, self.time)
+                    elif self._paced:
+                        _pace(self._pace_base, self.time)
                     if self.state in (UnitState.ERROR, UnitState.ESTOP):
                         if self.fault:
                             self._finish_controlled_stop()
@@ -542,6 +595,12 @@ class ControlUnit:
             elif self.error:
                 status, code = "ERROR", ExitCode.PROGRAM_ERROR
                 message = self.render_error(self.error)
+        if self.program_errors and code is ExitCode.ENDED:
+            n = len(self.program_errors)
+            message = "; ".join(m for m in (message, f"{n} program error(s) reported above")
+                                if m)
+            if status == "ENDED":
+                status, code = "ERROR", ExitCode.PROGRAM_ERROR
         report = getattr(self.servo, "timing_report", None)
         if report is not None:
             message = "; ".join(m for m in (message, report()) if m)
@@ -555,6 +614,8 @@ class ControlUnit:
             self.step_cycle()
 
     def _stalled(self) -> bool:
+        if self.devices is not None and self.devices.has_sockets:
+            return False  # a peer may still connect or send
         return (self.queue.idle and self.io_engine.next_due is None
                 and all(h.done for h in self.arm.actuations))
 
@@ -576,6 +637,8 @@ class ControlUnit:
         # the bus first: closing it delivers the last frames to the logger, then the log
         if self.servo.master is not None:
             self.servo.close()
+        if self.devices is not None:
+            self.devices.shutdown()
         if self._can_logger is not None:
             self._can_logger.stop()
             self._can_logger = None

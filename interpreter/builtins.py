@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from vrc.interpreter.ports import MotionRejected
 from vrc.interpreter.sysvars import VType
-from vrc.interpreter.values import JointPos, Position, Vector
+from vrc.interpreter.values import JointPos, PdlPath, Position, Vector
 
 INT_MIN, INT_MAX = -(2**31), 2**31 - 1
 
@@ -248,6 +248,119 @@ def _random(env, n=None):
     return env.rng.random() if n is None else env.rng.randrange(max(_int(n), 1))
 
 
+# ------------------------------------------------------------------------------ paths
+
+
+def _path(p) -> PdlPath:
+    if not isinstance(p, PdlPath):
+        raise BuiltinError("a PATH is required")
+    return p
+
+
+def _node_app(env, p, n=1):
+    # NODE_APP(path <, n>): n uninitialized nodes appended at the end
+    p = _path(p).copy()
+    for _ in range(_int(n)):
+        p.nodes.append(p.new_node())
+    return (p,)
+
+
+def _node_del(env, p, first, n=1):
+    # NODE_DEL(path, first <, n>): n nodes deleted from node ``first`` on
+    p, first, n = _path(p).copy(), _int(first), _int(n)
+    if not 1 <= first <= len(p.nodes) or n < 0 or first + n - 1 > len(p.nodes):
+        raise BuiltinError(f"nodes {first}..{first + n - 1} are not in the PATH "
+                           f"(1..{len(p.nodes)})")
+    del p.nodes[first - 1:first - 1 + n]
+    return (p,)
+
+
+def _node_ins(env, p, pos, n=1):
+    # NODE_INS(path, pos <, n>): n uninitialized nodes inserted before node ``pos``
+    p, pos = _path(p).copy(), _int(pos)
+    if not 1 <= pos <= len(p.nodes) + 1:
+        raise BuiltinError(f"node {pos} is not in the PATH (1..{len(p.nodes) + 1})")
+    for _ in range(_int(n)):
+        p.nodes.insert(pos - 1, p.new_node())
+    return (p,)
+
+
+# ------------------------------------------------------------------------------ arm data
+
+
+def _pos_in_range(env, target, *_outs):
+    # POS_IN_RANGE(jntp_or_pos, flag_var): TRUE when the joints are within the stroke ends
+    # (a POSITION: when it is reachable by inverse kinematics within them)
+    data = getattr(env.arm, "arm_data", None)
+    if data is None:
+        raise BuiltinUnsupported("the arm port gives no arm data")
+    if isinstance(target, Position):
+        try:
+            target = _kinematics(env, "ik")(target, env.sysvars["$PROG_ARM"],
+                                            *_frames(env, None, None))
+        except MotionRejected:
+            return (False,)
+    if not isinstance(target, JointPos):
+        raise BuiltinError("a JOINTPOS or POSITION is required")
+    d = data(target.arm or 1)
+    vals = target.values[: d.dof]
+    ok = len(vals) == d.dof and all(lo <= v <= hi for v, lo, hi in zip(vals, d.lower, d.upper,
+                                                                       strict=True))
+    return (ok,)
+
+
+def _rpy_of(p: Position) -> tuple[float, float, float]:
+    import numpy as np
+
+    r = p.matrix()[:3, :3]
+    # R = Rz(yaw) Ry(pitch) Rx(roll)
+    pitch = math.degrees(math.atan2(-r[2, 0], math.hypot(r[0, 0], r[1, 0])))
+    if math.hypot(r[0, 0], r[1, 0]) < 1e-12:  # gimbal lock: roll carries it all
+        return math.degrees(math.atan2(-r[1, 2], r[1, 1])), pitch, 0.0
+    del np
+    return (math.degrees(math.atan2(r[2, 1], r[2, 2])), pitch,
+            math.degrees(math.atan2(r[1, 0], r[0, 0])))
+
+
+def _pos_get_rpy(env, p, *_outs):
+    # POS_GET_RPY(pos, roll, pitch, yaw): orientation as roll (X), pitch (Y), yaw (Z), degrees,
+    # R = Rz(yaw)·Ry(pitch)·Rx(roll)
+    if not isinstance(p, Position):
+        raise BuiltinError("a POSITION is required")
+    return _rpy_of(p)
+
+
+def _pos_set_rpy(env, p, roll, pitch, yaw):
+    # POS_SET_RPY(pos, roll, pitch, yaw): the orientation of pos set from roll, pitch, yaw
+    import numpy as np
+
+    if not isinstance(p, Position):
+        raise BuiltinError("a POSITION is required")
+    r, pt, y = (math.radians(_num(v)) for v in (roll, pitch, yaw))
+    cx, sx, cy, sy, cz, sz = math.cos(r), math.sin(r), math.cos(pt), math.sin(pt), \
+        math.cos(y), math.sin(y)
+    rot = np.array([[cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
+                    [sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx],
+                    [-sy, cy * sx, cy * cx]])
+    m = p.matrix()
+    m[:3, :3] = rot
+    q = Position.from_matrix(m, p.cnfg)
+    return (Position(p.x, p.y, p.z, q.a, q.e, q.r, p.cnfg),)
+
+
+def _err_str(env, number, flags=0, *_outs):
+    # ERR_STR(number <, flags> <, severity_var>): a text for the error number; the severity
+    # written back is 4 (error) for program errors (vrc has no error-text database)
+    return (f"error {_int(number)}", 4)
+
+
+def _sensor_trk(env, on, arm=1, *_):
+    # SENSOR_TRK(on <, arm>): sensor tracking mode on or off. vrc accepts it (the arm follows
+    # its programmed path: $SENSOR_TYPE 0 = suspended); sensor corrections are not emulated.
+    if not isinstance(on, bool):
+        raise BuiltinError("SENSOR_TRK needs a BOOLEAN")
+
+
 _R, _I, _B, _S, _P = VType.REAL, VType.INTEGER, VType.BOOLEAN, VType.STRING, VType.POSITION
 
 BUILTINS: dict[str, Builtin] = {
@@ -288,6 +401,15 @@ BUILTINS: dict[str, Builtin] = {
     "ARM_JNTP": Builtin(0, 1, VType.JOINTPOS, _arm_jntp),
     "POS_TO_JNTP": Builtin(2, 4, None, _pos_to_jntp, outs=(1,), out_only=(1,)),
     "JNTP_TO_POS": Builtin(2, 4, None, _jntp_to_pos, outs=(1,), out_only=(1,)),
+    "NODE_APP": Builtin(1, 2, None, _node_app, outs=(0,)),
+    "NODE_DEL": Builtin(2, 3, None, _node_del, outs=(0,)),
+    "NODE_INS": Builtin(2, 3, None, _node_ins, outs=(0,)),
+    "PATH_LEN": Builtin(1, 1, _I, lambda env, p: len(_path(p).nodes)),
+    "POS_IN_RANGE": Builtin(2, 2, None, _pos_in_range, outs=(1,), out_only=(1,)),
+    "POS_GET_RPY": Builtin(4, 4, None, _pos_get_rpy, outs=(1, 2, 3), out_only=(1, 2, 3)),
+    "POS_SET_RPY": Builtin(4, 4, None, _pos_set_rpy, outs=(0,)),
+    "ERR_STR": Builtin(1, 3, _S, _err_str, outs=(2,), out_only=(2,)),
+    "SENSOR_TRK": Builtin(1, 3, None, _sensor_trk),
     "POS_XTRT": Builtin(7, 8, None, _pos_xtrt, outs=(1, 2, 3, 4, 5, 6, 7),
                         out_only=(1, 2, 3, 4, 5, 6, 7)),
 }

@@ -92,7 +92,7 @@ class _Type:
         if self.kind == "SEMAPHORE":
             return Semaphore()
         if self.kind == "PATH":
-            return PdlPath(self.rec)
+            return PdlPath(self.rec, fields=self.fields or ())
         return UNINIT
 
     def coerce(self, v, span: Span):

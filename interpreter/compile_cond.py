@@ -9,6 +9,7 @@ from vrc.interpreter import ast as A
 from vrc.interpreter.compile_base import (
     _err,
     _int_of,
+    _raiser,
     _sync_actions,
     _unsupported,
     type_name,
@@ -148,3 +149,34 @@ def scan_condition(rt, run, cond) -> None:
             return
     if fired and not cond.nodisable:
         cond.enabled = False
+
+
+class ErrorEventMixin:
+    """``WHEN ERRORNUM n`` / ``WHEN ERRORCLASS c [BY prog]`` terms (A.Event): TRUE once per
+    matching error recorded by the runtime (:meth:`Runtime.error_seen`). Other event kinds are
+    compiled by the events module when present (it comes first in the compiler's bases)."""
+
+    def e_Event(self, e, scope):
+        kind = e.kind.value if hasattr(e.kind, "value") else str(e.kind)
+        span = e.span
+        if kind not in ("ERRORNUM", "ERRORCLASS"):
+            return _raiser(_unsupported(f"WHEN {kind} events", span))
+        number = self.expr(e.arg, scope) if (kind == "ERRORNUM" and e.arg is not None) else None
+        cls_name = (e.name or "EC_ALL").upper()
+        from vrc.interpreter.device_codes import ErrorClass
+
+        errclass = ErrorClass[cls_name] if cls_name in ErrorClass.__members__ else None
+        if kind == "ERRORCLASS" and errclass is None:
+            return _raiser(_unsupported(f"error class {e.name}", span))
+        by = tuple(e.by)
+        cursor = [None]
+        edges = getattr(self, "_edges", None)
+        if edges is not None:
+            edges.append(cursor)  # enabling the condition forgets earlier errors
+
+        def error_event(fr):
+            n = _int_of(number(fr), span) if number is not None else None
+            return fr.rt.error_seen(cursor, n, int(errclass) if errclass is not None else None,
+                                    by)
+
+        return error_event

@@ -30,11 +30,19 @@ from vrc.interpreter.compile_base import (
 )
 from vrc.interpreter.errors import PdlRuntimeError, Span
 from vrc.interpreter.names import NameKind, is_predefined
-from vrc.interpreter.sysvars import CONSTANTS, PORTS, SYSVARS, TIMER
+from vrc.interpreter.sysvars import (
+    CONSTANTS,
+    DYNAMIC_SYSVARS,
+    PORTS,
+    PROGRAM_SYSVARS,
+    SYSVARS,
+    TIMER,
+)
 from vrc.interpreter.values import (
     UNINIT,
     JointPos,
     PdlArray,
+    PdlPath,
     PdlRecord,
     Position,
     Vector,
@@ -136,6 +144,10 @@ class ExprMixin:
 
     def e_SysVar(self, e: A.SysVar, scope):
         name, span = e.name, e.span
+        if name in PROGRAM_SYSVARS:
+            return lambda fr: fr.run.sv[name]
+        if name in DYNAMIC_SYSVARS:
+            return lambda fr: fr.rt.dynamic_sysvar(name, fr.run, span)
         if name in SYSVARS:
             return lambda fr: fr.rt.sysvars[name]
         if name in PORTS or name == TIMER:
@@ -279,6 +291,20 @@ class ExprMixin:
         rt = self.rt
         env = _Env(rt)
 
+        if b.outs and b.ret is not None:  # a function that also writes arguments (ERR_STR)
+            def func_outs(fr):
+                try:
+                    res = fn(env, *[f(fr) for f in argfns])
+                except BuiltinUnsupported as exc:
+                    raise _unsupported(f"{name} ({exc})", span) from None
+                except BuiltinError as exc:
+                    raise _err(f"{name}: {exc}", span) from None
+                for k, setter in outs:
+                    setter(fr, res[k + 1])
+                return res[0]
+
+            return func_outs
+
         if b.outs:
             def proc(fr):
                 try:
@@ -347,10 +373,18 @@ class ExprMixin:
                 if SYSVARS[name].read_only:
                     return _raiser2(_err(f"{name} is read-only", span))
 
+                if name in PROGRAM_SYSVARS:
+                    def set_prog_sys(fr, v):
+                        fr.run.sv[name] = _check_sysvar(name, v, span)
+
+                    return set_prog_sys
+
                 def set_sys(fr, v):
                     fr.rt.sysvars[name] = _check_sysvar(name, v, span)
 
                 return set_sys
+            if name in DYNAMIC_SYSVARS:
+                return _raiser2(_err(f"{name} is read-only", span))
             return _raiser2(_unsupported(f"system variable {name}", span))
         if isinstance(e, A.Index):
             idx = [self.expr(i, scope) for i in e.indices]
@@ -377,17 +411,27 @@ class ExprMixin:
                 return set_port
             base_get = self.expr_raw(e.base, scope)
             base_set = self.setter(e.base, scope)
+            elem_t = self._designator_type(e, scope)  # declared element type (None: unknown)
+            if elem_t is not None and elem_t.kind == "ANY":
+                elem_t = None
 
             def set_index(fr, v):
                 b = base_get(fr)
                 ii = tuple(_int_of(f(fr), span) for f in idx)
+                if isinstance(b, NodeList):
+                    node = _index_get(b, ii, span)
+                    if not isinstance(v, PdlRecord) or v.type_name != node.type_name:
+                        raise _err(f"a PATH node needs a {node.type_name} node", span)
+                    b.path.nodes[ii[0] - 1] = v.copy()
+                    return
                 if isinstance(b, PdlArray):
                     off = b.offset(ii)
                     if off is None:
                         raise _err(f"index {_fmt_idx(ii)} out of range 1..{_fmt_dims(b.dims)}",
                                    span)
                     old = b.items[off]
-                    b.items[off] = _coerce_like(old, v, span)
+                    b.items[off] = elem_t.coerce(v, span) if elem_t is not None and \
+                        old is UNINIT else _coerce_like(old, v, span)
                     return
                 if isinstance(b, JointPos):
                     if len(ii) != 1 or not 1 <= ii[0] <= len(b.values):
@@ -405,13 +449,18 @@ class ExprMixin:
             base_get = self.expr_raw(e.base, scope)
             base_set = self.setter(e.base, scope)
             name = e.name
+            field_t = self._designator_type(e, scope)  # declared field type (None: unknown)
+            if field_t is not None and field_t.kind == "ANY":
+                field_t = None
 
             def set_field(fr, v):
                 b = base_get(fr)
                 if isinstance(b, PdlRecord):
                     if name not in b.fields:
                         raise _err(f"record has no field {name}", span)
-                    b.fields[name] = _coerce_like(b.fields[name], v, span)
+                    old = b.fields[name]
+                    b.fields[name] = field_t.coerce(v, span) if field_t is not None and \
+                        old is UNINIT else _coerce_like(old, v, span)
                     return
                 if isinstance(b, Position) and name in _POS_FIELDS:
                     if name == "CNFG":
@@ -470,6 +519,11 @@ _POS_FIELDS = frozenset({"X", "Y", "Z", "A", "E", "R", "CNFG"})
 
 
 def _index_get(b, ii, span):
+    if isinstance(b, NodeList):
+        nodes = b.path.nodes
+        if len(ii) != 1 or not 1 <= ii[0] <= len(nodes):
+            raise _err(f"node {_fmt_idx(ii)} out of range 1..{len(nodes)} of the PATH", span)
+        return nodes[ii[0] - 1]
     if isinstance(b, PdlArray):
         off = b.offset(ii)
         if off is None:
@@ -487,8 +541,21 @@ def _index_get(b, ii, span):
     raise _err(f"{type_name(b)} cannot be indexed", span)
 
 
+class NodeList:
+    """``path.NODE``: the nodes of a PATH, indexable as ``path.NODE[i]`` (1-based); a node is
+    returned by reference so that ``path.NODE[i].field := v`` changes the path."""
+
+    __slots__ = ("path",)
+
+    def __init__(self, path: PdlPath):
+        self.path = path
+
+
 def _field_get(b, name: str, span: Span):
-    if isinstance(b, Position):
+    if isinstance(b, PdlPath):
+        if name == "NODE":
+            return NodeList(b)
+    elif isinstance(b, Position):
         if name in _POS_FIELDS:
             return b.cnfg if name == "CNFG" else getattr(b, name.lower())
     elif isinstance(b, PdlRecord):

@@ -24,10 +24,12 @@ from vrc.interpreter.compile_base import (
     _Return,
     _Scope,
     _slice_pred,
+    _sync_actions,
     _tick,
     _unsupported,
     type_name,
 )
+from vrc.interpreter.compile_devices import DEVICE_CALLS
 from vrc.interpreter.errors import Frame as StackFrame
 from vrc.interpreter.errors import PdlRuntimeError, Span
 from vrc.interpreter.sysvars import PORTS, SYSVARS
@@ -119,8 +121,13 @@ class StmtMixin:
         return False, _noop
 
     def s_Assign(self, s: A.Assign, scope):
-        if isinstance(s.value, A.Call) and self._user_routine(s.value.name) is not None:
-            call = self._call_gen(s.value.name, s.value.args, s.value.span, scope)
+        value = s.value
+        if isinstance(value, A.Name) and value.name.upper() not in scope.local_index and \
+                value.name.upper() not in self.cp.cells and \
+                self._user_routine(value.name) is not None:  # `v := f`: f without arguments
+            value = A.Call(value.name, (), value.span)
+        if isinstance(value, A.Call) and self._user_routine(value.name) is not None:
+            call = self._call_gen(value.name, value.args, value.span, scope)
             setter = self.setter(s.target, scope)
 
             def assign_call(fr):
@@ -139,6 +146,11 @@ class StmtMixin:
             if self.in_action:
                 return False, lambda fr: fr.run.interrupt(_drain(call(fr)))
             return True, lambda fr: _drain(call(fr))
+        if s.name.upper() in DEVICE_CALLS:
+            waits, fn = self.device_call(s, scope)
+            if waits and self.in_action:  # a condition action must not wait: run it through
+                return False, _sync_actions(fn, s.span)
+            return waits, fn
         fn = self.builtin_call(s.name, s.args, s.span, scope, statement=True)
         return False, fn
 
@@ -397,10 +409,15 @@ class StmtMixin:
         nparams = len(info.node.params)
         nargs = len(args)
 
+        local_info = info
+
         def call(fr):
-            if info.body is None:
-                raise _unsupported(f"routine {name} (declared EXPORTED FROM "
-                                   f"{info.node.exported_from}, not loaded)", span)
+            info = local_info
+            if info.body is None:  # declared EXPORTED FROM another program: its body there
+                info = _exported_routine(fr.rt, local_info, key)
+                if info is None:
+                    raise _unsupported(f"routine {name} (declared EXPORTED FROM "
+                                       f"{local_info.node.exported_from}, not loaded)", span)
             if nargs != nparams:
                 raise _err(f"{name} takes {nparams} arguments, {nargs} given", span)
             new = Frame(fr.run, info.nloc)
@@ -428,3 +445,12 @@ class StmtMixin:
 
         del rt
         return call
+
+
+def _exported_routine(rt, info, key: str):
+    """The routine with a body that a ``ROUTINE r ... EXPORTED FROM prog`` declaration names:
+    ``prog``'s own (once ``prog`` is loaded), or None."""
+    owner = (info.node.exported_from or "").upper()
+    prog = rt.compiled.get(owner)
+    target = prog.routines.get(key) if prog is not None else None
+    return target if target is not None and target.body is not None else None

@@ -36,7 +36,7 @@ from vrc.interpreter.compile_base import (
     _slice_pred,
     _Type,
 )
-from vrc.interpreter.compile_cond import CondMixin
+from vrc.interpreter.compile_cond import CondMixin, ErrorEventMixin
 from vrc.interpreter.compile_devices import DeviceMixin
 from vrc.interpreter.compile_expr import ExprMixin
 from vrc.interpreter.compile_motion import MotionMixin
@@ -70,7 +70,7 @@ def compile_program(node: A.Program, rt) -> CompiledProgram:
     return cp
 
 
-class _Compiler(ExprMixin, StmtMixin, MotionMixin, CondMixin, DeviceMixin):
+class _Compiler(ExprMixin, StmtMixin, MotionMixin, CondMixin, ErrorEventMixin, DeviceMixin):
     """Compiles one program; each mixin contributes the ``s_X`` / ``e_X`` methods of its concern."""
 
     def __init__(self, cp: CompiledProgram, rt):
@@ -95,7 +95,9 @@ class _Compiler(ExprMixin, StmtMixin, MotionMixin, CondMixin, DeviceMixin):
             dims = tuple(int(self.const_value(d, consts)) for d in t.dims)
             return _Type("ARRAY", dims=dims, elem=self.type_of(t.elem, consts))
         if isinstance(t, A.PathType):
-            return _Type("PATH", rec=t.node.upper())
+            node = self.cp.types.get(t.node.upper())
+            names = tuple(f.name.upper() for f in node.fields) if node is not None else ()
+            return _Type("PATH", rec=t.node.upper(), fields=names)
         name = t.name
         if name in ("INTEGER", "REAL", "BOOLEAN", "POSITION", "JOINTPOS", "VECTOR", "SEMAPHORE",
                     "XTNDPOS"):

@@ -217,3 +217,90 @@ class IoPort(Protocol):
 
     def write(self, port: str, index: int, value: bool | int) -> None:
         """Set an output port."""
+
+
+@dataclass(frozen=True, slots=True)
+class ArmData:
+    """Static data of an arm that programs read through system variables ($NUM_JNT_AXES,
+    $JNT_MASK, $STRK_END_N/P, $ARM_DATA[n].A_ALONG_2D): joint count, which joints are linear
+    (mm) rather than revolute (degrees), and the stroke ends in those units."""
+
+    dof: int
+    linear: tuple[bool, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+
+
+# ------------------------------------------------------------------------------ devices
+
+
+class DeviceError(Exception):
+    """A device operation failed: ``status`` is the PDL2 value of ``$FL_STS`` / ``$DV_STS``
+    (see :mod:`interpreter.device_codes`), ``reason`` a human-readable cause."""
+
+    def __init__(self, status: int, reason: str):
+        super().__init__(reason)
+        self.status = status
+        self.reason = reason
+
+
+@dataclass(frozen=True, slots=True)
+class ConnectionInfo:
+    """What ``DV_CNTRL(27, …)`` (TCP get) returns: session / accept / connect addresses as
+    text, remote and local ports, options bits and linger time."""
+
+    session: str
+    accept: str
+    connect: str
+    remote_port: int
+    local_port: int
+    options: int
+    linger: int
+
+
+class DevicePort(Protocol):
+    """Files on ``UD:`` and TCP sockets on ``NETT:`` (implemented by ``controller/devices``).
+
+    Nothing here blocks: an operation that would wait (accept, connect, a read without data
+    yet) is started and then polled on the next interpreter steps, so only the program that
+    issued it waits. Handles are small integers chosen by the port. Failures raise
+    :class:`DeviceError` with the ``$FL_STS`` / ``$DV_STS`` value.
+    """
+
+    def open(self, name: str, mode: str) -> int:
+        """Open ``'UD:path'`` (mode r, w, rw, a) or ``'NETT:'`` (an unconnected socket)."""
+
+    def close(self, handle: int) -> None:
+        """Close a file or socket (idempotent)."""
+
+    def read(self, handle: int, n: int) -> bytes | None:
+        """Exactly ``n`` bytes, or None when they have not all arrived yet (poll again).
+
+        End of file / peer closed before ``n`` bytes: :class:`DeviceError`."""
+
+    def read_until(self, handle: int, delimiters: bytes, limit: int) -> bytes | None:
+        """Bytes up to and without the first delimiter byte (consumed), at most ``limit``
+        bytes; None when neither has arrived yet. At end of file: what is left, or
+        :class:`DeviceError` when nothing is."""
+
+    def write(self, handle: int, data: bytes) -> None:
+        """Write all of ``data`` at once (one ``send`` on a socket: one packet)."""
+
+    def tcp_accept(self, handle: int, port: int, address: str | None) -> None:
+        """Start listening on ``port`` (the port's ``--port-offset`` and ``--bind`` apply)."""
+
+    def tcp_connect(self, handle: int, port: int, address: str) -> None:
+        """Start connecting to ``address:port``."""
+
+    def connected(self, handle: int) -> bool:
+        """True once an accept or connect has completed (DeviceError if it failed)."""
+
+    def tcp_disconnect(self, handle: int) -> None:
+        """Drop the connection of a socket (it may accept or connect again)."""
+
+    def tcp_info(self, handle: int) -> ConnectionInfo:
+        """Addresses and ports of a connected socket."""
+
+    def program_source(self, name: str) -> tuple[str, str]:
+        """(file name, Latin-1 text) of the program ``SYS_CALL('ML', name)`` loads: ``name``
+        is a ``UD:`` path of a ``.cod`` (or ``.pdl``) file; vrc loads the ``.pdl`` beside it."""

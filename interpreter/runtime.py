@@ -26,8 +26,8 @@ from vrc.interpreter import ast as A
 from vrc.interpreter.compile_base import _SLICE_YIELD
 from vrc.interpreter.errors import PdlRuntimeError, Span
 from vrc.interpreter.immediate import StatementHandle
-from vrc.interpreter.ports import ArmPort, IoPort
-from vrc.interpreter.sysvars import SYSVARS
+from vrc.interpreter.ports import ArmPort, DevicePort, IoPort
+from vrc.interpreter.sysvars import PROGRAM_SYSVARS, SYSVARS
 
 
 @dataclass
@@ -59,6 +59,10 @@ class ProgramRun:
         self.error: PdlRuntimeError | None = None
         self.conditions: dict[int, CondState] = {} if conditions is None else conditions
         self.stack: list[list] = []  # [generator, wait predicate or None]
+        #: this program's own system variables ($ERROR, $FL_STS, $DV_STS, ...)
+        self.sv: dict[str, object] = {k: SYSVARS[k].default for k in PROGRAM_SYSVARS}
+        #: error numbers trapped by ERR_TRAP_ON (they set $ERROR instead of stopping)
+        self.traps: set[int] = set()
         #: source line of the statement being executed or waited at (0: none)
         self.line = 0
         #: single-step mode: at most one statement per Runtime.step
@@ -108,9 +112,23 @@ _SLICE = _SLICE_YIELD  # the predicate yielded when a time slice is used up (alw
 class Runtime:
     """Runs loaded PDL2 programs against an arm port and an I/O port on a virtual clock."""
 
-    def __init__(self, arm: ArmPort, io: IoPort, *, seed: int = 0, budget: int = 100_000):
+    def __init__(self, arm: ArmPort, io: IoPort, *, seed: int = 0, budget: int = 100_000,
+                 devices: DevicePort | None = None):
         self.arm = arm
         self.io = io
+        #: files and sockets (None: OPEN FILE, SYS_CALL('ML') ... are "not supported")
+        self.devices = devices
+        #: open logical units: LUN number -> Lun (interpreter.lun)
+        self.luns: dict = {}
+        #: the controller's state bits read as $SYS_STATE (the control unit keeps it current)
+        self.sys_state = 0
+        #: errors raised or posted, for WHEN ERRORNUM / ERRORCLASS: (seq, number, class, prog)
+        self.error_log: list[tuple[int, int, int, str]] = []
+        self.error_seq = 0
+        #: source text of every loaded program by file name (for rendering errors)
+        self.sources: dict[str, str] = {}
+        #: called with each program error that does not stop the whole run (rendered later)
+        self.on_error: Callable[[PdlRuntimeError], None] | None = None
         self.now = 0.0
         self.budget = budget
         self.slice_left = budget
@@ -147,7 +165,70 @@ class Runtime:
         self.running[key] = ProgramRun(self, self.compiled[key])
 
     def deactivate(self, name: str) -> None:
+        """Stop a program (DEACTIVATE); the files and sockets it opened are closed."""
         self.running.pop(name.upper(), None)
+        from vrc.interpreter.lun import close_luns_of
+
+        close_luns_of(self, name.upper())
+
+    def load_source(self, text: str, file: str, span: Span | None = None) -> str:
+        """Parse, check and load a program from source text; returns its name.
+
+        Check errors become a :class:`PdlRuntimeError` at ``span`` that quotes the first
+        rendered diagnostic (the loading statement fails, the loaded file is named).
+        """
+        from vrc.interpreter.api import check_source
+        from vrc.interpreter.errors import Severity, render
+
+        program, diagnostics = check_source(text, file, tuple(self.compiled))
+        errors = [d for d in diagnostics if d.severity is Severity.ERROR]
+        if errors or program is None:
+            first = render((errors or diagnostics)[0], text).splitlines()[0]
+            raise PdlRuntimeError(f"cannot load {file}: {first}", span or _nospan())
+        self.sources[file] = text
+        self.load(program)
+        return program.name
+
+    def record_error(self, number: int, program: str) -> None:
+        """Note an error (raised, trapped or posted) for WHEN ERRORNUM / ERRORCLASS and
+        $THRD_ERROR of the program."""
+        from vrc.interpreter.device_codes import error_class
+
+        self.error_seq += 1
+        self.error_log.append((self.error_seq, int(number), int(error_class(number)), program))
+        del self.error_log[:-64]  # only recent errors can still fire a condition
+        run = self.running.get(program.upper())
+        if run is not None:
+            run.sv["$THRD_ERROR"] = int(number)
+
+    def error_seen(self, cursor: list, number: int | None = None, errclass: int | None = None,
+                   by: tuple[str, ...] = ()) -> bool:
+        """True when an error matching ``number`` / ``errclass`` (None: any; class 0 = all)
+        raised in one of the programs ``by`` (empty or ``ANY``: any) was recorded since the
+        last call with this ``cursor`` (a one-element list the caller keeps, [None] at first:
+        only errors after the first call count)."""
+        last = cursor[0]
+        cursor[0] = self.error_seq
+        if last is None or last == self.error_seq:
+            return False
+        progs = {p.upper() for p in by} - {"ANY"}
+        for seq, num, cls, prog in reversed(self.error_log):
+            if seq <= last:
+                break
+            if number is not None and num != number:
+                continue
+            if errclass not in (None, 0) and cls != errclass:
+                continue
+            if progs and prog.upper() not in progs:
+                continue
+            return True
+        return False
+
+    def dynamic_sysvar(self, name: str, run, span: Span):
+        """Value of a system variable computed from the controller's state (DYNAMIC_SYSVARS)."""
+        from vrc.interpreter.dynamic import dynamic_value
+
+        return dynamic_value(self, name, run, span)
 
     def set_paused(self, name: str, paused: bool) -> None:
         run = self.running.get(name.upper())
@@ -225,7 +306,11 @@ class Runtime:
                 run.error = exc
                 run.stack.clear()
                 self.errors.append(exc)
-                failed = failed or exc
+                self.record_error(getattr(exc, "number", None) or 36864, run.name)
+                if self.on_error is not None and not self.idle:
+                    self.on_error(exc)  # reported; the other programs go on
+                else:
+                    failed = failed or exc
         if self.immediates:
             self._run_immediates()
         if failed is not None:

@@ -44,7 +44,8 @@ class SysVarSpec:
 _ORIGIN = Position()
 
 SYSVARS: dict[str, SysVarSpec] = {
-    "$MOVE_TYPE": SysVarSpec(VType.INTEGER, 1, 1, 3),  # JOINT
+    # JOINT = 10 ... SEG_VIA = 13: the values COMAU's ROS 2 driver sends for $MOVE_TYPE
+    "$MOVE_TYPE": SysVarSpec(VType.INTEGER, 10, 10, 13),
     "$LIN_SPD": SysVarSpec(VType.REAL, 1.0, 0.0, 10.0),
     "$LIN_SPD_LIM": SysVarSpec(VType.REAL, 2.0, 0.0, 10.0),
     "$ROT_SPD": SysVarSpec(VType.REAL, 3.14, 0.0, 100.0),
@@ -78,7 +79,41 @@ SYSVARS: dict[str, SysVarSpec] = {
     "$SYS_STATE": SysVarSpec(VType.INTEGER, 0, read_only=True),
     "$ERROR": SysVarSpec(VType.INTEGER, 0),
     "$SYS_ERROR": SysVarSpec(VType.INTEGER, 0, read_only=True),
+    # files and sockets (shared/DEVICES.md); per program, see PROGRAM_SYSVARS
+    "$FL_STS": SysVarSpec(VType.INTEGER, 0),
+    "$DV_STS": SysVarSpec(VType.INTEGER, 0),
+    "$DV_TOUT": SysVarSpec(VType.INTEGER, 0, 0, 2**31 - 1),  # ms; 0: no time-out
+    "$THRD_ERROR": SysVarSpec(VType.INTEGER, 0, read_only=True),
+    "$THRD_CEXP": SysVarSpec(VType.INTEGER, 0, read_only=True),
+    # sensor tracking settings: accepted and kept, without effect on motion (not emulated)
+    "$SENSOR_TYPE": SysVarSpec(VType.INTEGER, 0),
+    "$SENSOR_ENBL": SysVarSpec(VType.BOOLEAN, False),
+    "$SENSOR_TIME": SysVarSpec(VType.INTEGER, 0),
 }
+
+#: system variables each program has its own copy of (its error state and device status);
+#: the others are shared by all programs
+PROGRAM_SYSVARS: frozenset[str] = frozenset({
+    "$ERROR", "$FL_STS", "$DV_STS", "$DV_TOUT", "$THRD_ERROR", "$THRD_CEXP",
+})
+
+#: read-only system variables computed on reading from the controller's state (the arm's
+#: data, the system state): name -> static type (ARRAY / RECORD ones are indexed)
+DYNAMIC_SYSVARS: dict[str, VType] = {
+    "$SYS_STATE": VType.INTEGER,
+    "$NUM_JNT_AXES": VType.INTEGER,
+    "$LAST_JNT_AXIS": VType.INTEGER,
+    "$JNT_MASK": VType.INTEGER,
+    "$STRK_END_N": VType.ARRAY,
+    "$STRK_END_P": VType.ARRAY,
+    "$ARM_DATA": VType.ARRAY,
+    "$CRNT_DATA": VType.ARRAY,
+    "$NET_L": VType.ARRAY,
+}
+
+# $SYS_STATE bits (1-based, as BIT_TEST numbers them), as the ROS 2 driver's servers test them
+SYS_STATE_REMOTE, SYS_STATE_T1, SYS_STATE_AUTO = 14, 15, 16
+SYS_STATE_START, SYS_STATE_ALARM, SYS_STATE_DRIVES_OFF = 26, 27, 31
 
 # Indexed ports: name -> (element type, writable by programs)
 PORTS: dict[str, tuple[VType, bool]] = {
@@ -88,13 +123,14 @@ PORTS: dict[str, tuple[VType, bool]] = {
     "$FDIN": (VType.BOOLEAN, False), "$FDOUT": (VType.BOOLEAN, True),
     "$SDI": (VType.BOOLEAN, False), "$SDO": (VType.BOOLEAN, True),
     "$GI": (VType.BOOLEAN, False), "$GO": (VType.BOOLEAN, True),
+    "$SLI": (VType.BOOLEAN, False), "$SLO": (VType.BOOLEAN, True),
 }
 
 TIMER = "$TIMER"
 
 # Enumerated constants (PDL2 predefined INTEGER constants), grouped by the variable they set.
 ENUMS: dict[str, dict[str, int]] = {
-    "MOVE_TYPE": {"JOINT": 1, "LINEAR": 2, "CIRCULAR": 3},
+    "MOVE_TYPE": {"JOINT": 10, "LINEAR": 11, "CIRCULAR": 12, "SEG_VIA": 13},
     "TERM_TYPE": {"FINE": 21, "COARSE": 20, "NOSETTLE": 22, "JNT_FINE": 23, "JNT_COARSE": 24},
     "FLY_TYPE": {"FLY_NORM": 30, "FLY_CART": 31},
     "FLY_TRAJ": {"FLY_TOL": 32, "FLY_PASS": 33, "FLY_AUTO": 34},
@@ -115,4 +151,7 @@ CONSTANTS: dict[str, tuple[VType, object]] = {
     "LUN_NULL": (VType.INTEGER, LUN_NULL),
     "MAXINT": (VType.INTEGER, 2**31 - 1), "MININT": (VType.INTEGER, -(2**31)),
     **{k: (VType.INTEGER, v) for table in ENUMS.values() for k, v in table.items()},
+    # error classes of WHEN ERRORCLASS (values: vrc's, see interpreter.device_codes)
+    "EC_ALL": (VType.INTEGER, 0), "EC_PROG": (VType.INTEGER, 1), "EC_FILE": (VType.INTEGER, 2),
+    "EC_SYS": (VType.INTEGER, 3), "EC_TRAP": (VType.INTEGER, 4),
 }

@@ -148,14 +148,20 @@ class PdlRecord:
 class PdlPath:
     """A PATH OF node-type: a list of :class:`PdlRecord` nodes."""
 
-    __slots__ = ("node_type", "nodes")
+    __slots__ = ("fields", "node_type", "nodes")
 
-    def __init__(self, node_type: str, nodes: list | None = None):
+    def __init__(self, node_type: str, nodes: list | None = None, fields: tuple = ()):
         self.node_type = node_type
         self.nodes = nodes if nodes is not None else []
+        #: the node type's upper-case field names (NODE_APP appends nodes with these fields)
+        self.fields = fields
 
     def copy(self) -> PdlPath:
-        return PdlPath(self.node_type, [n.copy() for n in self.nodes])
+        return PdlPath(self.node_type, [n.copy() for n in self.nodes], self.fields)
+
+    def new_node(self) -> PdlRecord:
+        """An uninitialized node of this path's node type."""
+        return PdlRecord(self.node_type, dict.fromkeys(self.fields, UNINIT))
 
 
 def copy_value(v):

@@ -14,7 +14,16 @@ HELP = "run a PDL2 program end to end (interpreter, planner, servo, CANopen driv
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("program", type=Path, metavar="PROGRAM.pdl")
+    parser.add_argument("program", type=Path, metavar="PROGRAM.pdl",
+                        help="the program to activate")
+    parser.add_argument("others", type=Path, nargs="*", metavar="OTHER.pdl",
+                        help="more programs to load (ACTIVATE / SYS_CALL start them)")
+    parser.add_argument("--ud", type=Path, metavar="DIR",
+                        help="folder of the UD: device (default: the program's folder)")
+    parser.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                        help="address NETT: server sockets listen on (default 127.0.0.1)")
+    parser.add_argument("--port-offset", type=int, default=0, metavar="N",
+                        help="add N to every TCP port the programs use")
     parser.add_argument("--robot", default="puma560", help="built-in robot or .toml file")
     parser.add_argument("--control", default="decentralized",
                         choices=[law.value for law in ControlLaw], help="servo law")
@@ -69,6 +78,15 @@ def _positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
     return value
+
+
+def _check_bind(address: str) -> None:
+    import ipaddress
+
+    try:
+        ipaddress.IPv4Address(address)
+    except ValueError:
+        raise UsageError(f"--bind: not an IPv4 address: {address!r}") from None
 
 
 def _companion(program: Path, explicit: Path | None, suffix: str) -> Path | None:
@@ -126,6 +144,14 @@ def execute(args: argparse.Namespace) -> int:
     program: Path = args.program
     if program.suffix.lower() != ".pdl" or not program.is_file():
         raise UsageError(f"{program}: no such PDL2 program (.pdl)")
+    for other in args.others:
+        if other.suffix.lower() != ".pdl" or not other.is_file():
+            raise UsageError(f"{other}: no such PDL2 program (.pdl)")
+    if args.ud is not None and not args.ud.is_dir():
+        raise UsageError(f"--ud: {args.ud} is not a folder")
+    if not 0 <= args.port_offset < 65536:
+        raise UsageError(f"--port-offset: must be within 0..65535, got {args.port_offset}")
+    _check_bind(args.bind)
     if args.can_log is not None and args.can_log.suffix.lower() not in (".log", ".asc", ".blf"):
         raise UsageError(f"--can-log: use a .log, .asc or .blf file, got {args.can_log}")
     trace = args.trace
@@ -141,6 +167,7 @@ def execute(args: argparse.Namespace) -> int:
         io_file=_companion(program, args.io, ".io.toml"),
         cycles=args.cycles, until=args.until, override=args.override, realtime=args.realtime,
         trace=trace, can_log=args.can_log, inject=tuple(args.inject), bus=args.bus,
+        ud=args.ud, bind=args.bind, port_offset=args.port_offset, programs=tuple(args.others),
     )
     out = sys.stderr if args.json else sys.stdout
 
