@@ -21,7 +21,7 @@ from vrc.interpreter.ports import DeviceError
 from vrc.interpreter.runtime import Runtime
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "interpreter"))
-from pdl_fakes import Clock, FakeArm, FakeIo  # noqa: E402
+from pdl_fakes import Clock, FakeArm, FakeIo
 
 WRITER = """PROGRAM writer NOHOLD
 VAR lun, i : INTEGER
