@@ -62,7 +62,7 @@ class MotionMixin:
 
         def move(fr):
             rt = fr.rt
-            sv = dict(rt.sysvars)
+            sv = {**rt.sysvars, **fr.run.sv}  # the program's own motion variables
             for name, val, wspan in withs:
                 if name is None or name not in SYSVARS:
                     raise _unsupported(f"WITH {name or 'this variable'}", wspan)

@@ -108,5 +108,7 @@ def start_statement(rt, text: str, program_name: str) -> StatementHandle:
     # Conditions defined or enabled by the typed statement are those of the running program.
     run = ProgramRun(rt, cp, main=main, conditions=active.conditions if active else None)
     run.stepping = False  # the program's single-step mode does not apply to typed statements
+    if active is not None:  # $LIN_SPD, $ERROR ... typed on the pendant are the program's
+        run.sv = active.sv
     handle._run = run
     return handle

@@ -91,10 +91,14 @@ SYSVARS: dict[str, SysVarSpec] = {
     "$SENSOR_TIME": SysVarSpec(VType.INTEGER, 0),
 }
 
-#: system variables each program has its own copy of (its error state and device status);
-#: the others are shared by all programs
+#: system variables each program has its own copy of: its error state and device status, and
+#: the motion variables PDL2 keeps per program (a MOVE uses its own program's); the others
+#: (arm data: frames, tolerances, the pendant override) are shared by all programs
 PROGRAM_SYSVARS: frozenset[str] = frozenset({
     "$ERROR", "$FL_STS", "$DV_STS", "$DV_TOUT", "$THRD_ERROR", "$THRD_CEXP",
+    "$MOVE_TYPE", "$LIN_SPD", "$ROT_SPD", "$SPD_OPT", "$TERM_TYPE", "$FLY_TYPE", "$FLY_PER",
+    "$FLY_DIST", "$FLY_TRAJ", "$ORNT_TYPE", "$STRESS_PER", "$PROG_SPD_OVR", "$PROG_ACC_OVR",
+    "$PROG_DEC_OVR", "$CNFG_CARE", "$TURN_CARE", "$SING_CARE",
 })
 
 #: read-only system variables computed on reading from the controller's state (the arm's

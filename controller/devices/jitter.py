@@ -1,0 +1,100 @@
+"""Measure the state stream of COMAU's ROS 2 driver servers running in vrc while a joint
+trajectory runs: ``python -m vrc.controller.devices.jitter [--port-offset N]``.
+
+Our own client, written from the protocol facts (shared/DEVICES.md): it connects to the state
+(1104), robot (1105) and motion (1101) ports, initialises and starts the PDL side ('I', 'S'),
+sends one joint trajectory ('T') and timestamps every 173-byte state record on arrival. It
+prints the period statistics of the records received while the robot reported MOVING: median
+period, and the p99 / max of |period - nominal| (the jitter), in ms. Wall-clock measurement:
+not for unit tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import socket
+import statistics
+import struct
+import sys
+import threading
+import time
+
+STATE = struct.Struct("<i c I i 10f 6f 6i 6i I I 10i")  # 173 bytes
+assert STATE.size == 173
+
+
+def _connect(port: int, until: float) -> socket.socket:
+    while True:
+        try:
+            return socket.create_connection(("127.0.0.1", port), timeout=10)
+        except OSError:
+            if time.monotonic() > until:
+                raise
+            time.sleep(0.2)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--port-offset", type=int, default=0)
+    ap.add_argument("--rate", type=float, default=50.0, help="nominal stream rate, Hz")
+    ap.add_argument("--timeout", type=float, default=90.0, help="s")
+    args = ap.parse_args(argv)
+    off, until = args.port_offset, time.monotonic() + args.timeout
+    state = _connect(1104 + off, until)
+    robot = _connect(1105 + off, until)
+    motion = _connect(1101 + off, until)
+    arrivals: list[tuple[float, str, tuple]] = []
+    stop = threading.Event()
+
+    def reader():
+        buf = b""
+        while not stop.is_set():
+            try:
+                chunk = state.recv(4096)
+            except OSError:
+                return
+            if not chunk:
+                return
+            buf += chunk
+            while len(buf) >= STATE.size:
+                rec = STATE.unpack(buf[:STATE.size])
+                buf = buf[STATE.size:]
+                arrivals.append((time.perf_counter(), rec[1].decode("latin-1"), rec[4:14]))
+
+    threading.Thread(target=reader, daemon=True).start()
+    robot.sendall(struct.pack("<Ic I 6i 6i 6i", 1, b"I", 1, 0, 1, 100, 0, 500, 800,
+                              *([-1] * 12))[: 4 + 1 + 4 + 24 + 48])
+    time.sleep(0.5)
+    robot.sendall(struct.pack("<Ic", 2, b"S"))
+    while time.monotonic() < until and not (arrivals and arrivals[-1][1] == "R"):
+        time.sleep(0.05)
+    time.sleep(1.5)
+    q0 = list(arrivals[-1][2])
+    points = []
+    for k in range(1, 6):  # J1 sweeps 40 degrees towards zero and back part way
+        q = list(q0)
+        q[0] = q0[0] + (8.0 * k if q0[0] <= 0 else -8.0 * k)
+        points.append(q)
+    msg = struct.pack("<Ic I", 3, b"T", len(points)) + b"".join(
+        struct.pack("<10f I i", *p, 100, 10) for p in points)
+    motion.sendall(msg)
+    while time.monotonic() < until and not any(a[1] == "S" for a in arrivals[-5:]):
+        time.sleep(0.05)
+    stop.set()
+    moving = [t for t, s, _ in arrivals if s == "M"]
+    if len(moving) < 10:
+        print(f"jitter: only {len(moving)} records while MOVING", file=sys.stderr)
+        return 1
+    periods = [(b - a) * 1e3 for a, b in itertools.pairwise(moving)]
+    nominal = 1e3 / args.rate
+    dev = sorted(abs(p - nominal) for p in periods)
+    p99 = dev[min(len(dev) - 1, int(0.99 * len(dev)))]
+    print(f"records while MOVING: {len(moving)}; period median {statistics.median(periods):.2f} ms"
+          f" (nominal {nominal:.1f}); jitter |period - nominal|: median "
+          f"{statistics.median(dev):.2f} ms, p99 {p99:.2f} ms, max {dev[-1]:.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
