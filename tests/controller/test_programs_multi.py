@@ -14,7 +14,7 @@ from vrc.interpreter.device_codes import FlStatus
 from vrc.interpreter.runtime import Runtime
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "interpreter"))
-from pdl_fakes import Clock, FakeArm, FakeIo  # noqa: E402
+from pdl_fakes import Clock, FakeArm, FakeIo
 
 MAIN = """PROGRAM main NOHOLD
 VAR hits : INTEGER (0) EXPORTED FROM main
