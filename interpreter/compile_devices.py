@@ -198,7 +198,11 @@ class DeviceMixin:
                 return
             if unit == LUN_NULL:
                 return
-            dev_lun = _lun(fr, unit, span)
+            dev_lun = fr.rt.luns.get(unit) if type(unit) is int else None
+            if dev_lun is None:
+                _fail(fr, ErrorCode.WRITE, FlStatus.WRITE_FAILED, "$FL_STS",
+                      f"WRITE to logical unit {format_value(unit)}, which is not open", span)
+                return
             data = binary(fr, dev_lun) if dev_lun.binary else text(fr).encode("latin-1",
                                                                               "replace")
             try:
@@ -232,7 +236,11 @@ class DeviceMixin:
             unit = lun(fr)
             if unit in (LUN_CRT, LUN_TP):
                 raise _unsupported("READ from the console or the pendant", span)
-            dev_lun = _lun(fr, unit, span)
+            dev_lun = rt.luns.get(unit) if type(unit) is int else None
+            if dev_lun is None:  # closed meanwhile (a condition routine may do it)
+                _fail(fr, ErrorCode.READ, FlStatus.NOT_CONNECTED, "$FL_STS",
+                      f"READ from logical unit {format_value(unit)}, which is not open", span)
+                return
             dev = rt.devices
             h = dev_lun.handle
             tout = run.sv["$DV_TOUT"] if dev_lun.is_socket else 0

@@ -280,6 +280,10 @@ class ExprMixin:
             if is_predefined(key, NameKind.BUILTIN):
                 return _raiser(_unsupported(f"built-in routine {name}", span))
             return _raiser(_err(f"undeclared routine {name}", span))
+        if b.outs and b.ret is None and not statement:
+            written = ", ".join(str(i + 1) for i in b.outs)
+            return _raiser(_err(f"{name} is a procedure (it sets argument {written}), not a "
+                                f"function: call it as a statement", span))
         if not b.min_args <= len(args) <= b.max_args:
             return _raiser(_err(f"{name} takes {_arity(b)} arguments, {len(args)} given", span))
         # arguments a procedure only writes (out-only) are not read: they may be uninitialized

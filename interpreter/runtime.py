@@ -301,7 +301,9 @@ class Runtime:
                 self._scan(run)
                 if not run.paused:
                     run.run(self.budget)
-            except PdlRuntimeError as exc:
+            except Exception as exc:
+                if not isinstance(exc, PdlRuntimeError):
+                    exc = _internal_error(run, exc)
                 run.done = True
                 run.error = exc
                 run.stack.clear()
@@ -355,3 +357,14 @@ class Runtime:
 
 def _nospan() -> Span:
     return Span("<runtime>", 0, 0, 0, 0)
+
+
+def _internal_error(run: ProgramRun, exc: Exception) -> PdlRuntimeError:
+    """An unexpected Python exception while running a program (a vrc bug, or a value no check
+    anticipated): it stops that program at its current line like any run-time error, so the
+    other programs, the motion and the peers go on, and no traceback is printed."""
+    node = run.compiled.node
+    file = getattr(getattr(node, "span", None), "file", "<program>")
+    line = max(run.line, 1)
+    return PdlRuntimeError(f"internal error in vrc: {type(exc).__name__}: {exc}",
+                           Span(file, line, 1, line, 2))
