@@ -158,6 +158,8 @@ class Runtime:
     def activate(self, name: str, span: Span | None = None) -> None:
         """Start a loaded program (ACTIVATE)."""
         key = name.upper()
+        if key not in self.compiled and self.devices is not None:
+            self._load_from_ud(name, span)  # name.pdl in the UD: folder, as if loaded first
         if key not in self.compiled:
             raise PdlRuntimeError(f"program {name} is not loaded", span or _nospan())
         if key in self.running and not self.running[key].done:
@@ -170,6 +172,15 @@ class Runtime:
         from vrc.interpreter.lun import close_luns_of
 
         close_luns_of(self, name.upper())
+
+    def _load_from_ud(self, name: str, span: Span | None) -> None:
+        from vrc.interpreter.ports import DeviceError
+
+        try:
+            file, text = self.devices.program_source(f"UD:{name}.pdl")
+        except DeviceError:
+            return  # not there either: "not loaded"
+        self.load_source(text, file, span)
 
     def load_source(self, text: str, file: str, span: Span | None = None) -> str:
         """Parse, check and load a program from source text; returns its name.
