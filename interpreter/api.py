@@ -7,7 +7,7 @@ from pathlib import Path
 
 from vrc.interpreter import ast as A
 from vrc.interpreter.checker import check
-from vrc.interpreter.errors import Diagnostic, PdlError
+from vrc.interpreter.errors import Diagnostic, PdlError, Severity
 from vrc.interpreter.parser import parse
 
 
@@ -76,4 +76,8 @@ def check_source(text: str, file: str, known_programs=frozenset(),
     dirs = tuple(search_dirs)
     imported = resolve_imports(program, file, dirs)
     known = frozenset(known_programs) | present_programs(program, file, dirs)
-    return program, check(program, file, known, imported)
+    try:
+        return program, check(program, file, known, imported)
+    except RecursionError:  # the parser's nesting limits should make this unreachable
+        return program, [Diagnostic(Severity.ERROR, "the program nests too deeply for vrc's "
+                                    "checker", program.span)]

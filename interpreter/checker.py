@@ -176,12 +176,12 @@ class _Checker:
         for r in p.routines:
             ret = self.decl_type(r.ret) if r.ret is not None else None
             self.declare(self.globals, r.name, _Sym("routine", ret or T.UNKNOWN, r.span, r))
-        for k, sym in imported_globals.items():
-            self.globals.setdefault(k, sym)
             if r.body is None and r.exported_from and r.exported_from.upper() not in (
                     p.name.upper(), *self.known):
                 self.warning(f"routine {r.name} is provided by program {r.exported_from}, "
                              "which is not present", r.span)
+        for k, sym in imported_globals.items():
+            self.globals.setdefault(k, sym)
         self.nohold = any(a.name == "NOHOLD" for a in p.attrs)
         for r in p.routines:
             if r.body is None:
@@ -440,8 +440,8 @@ class _Checker:
     def call(self, name: str, args, span: Span, local, statement=False) -> VType:
         key = name.upper()
         sym = self.lookup(name, local)
-        for a in args:
-            self.infer(a.expr if isinstance(a, A.Paren) else a, local)
+        # each argument is inferred once (nested calls would otherwise cost 2**depth)
+        types = [self.infer(a, local) for a in args]
         if sym is not None:
             if sym.kind != "routine":
                 self.error(f"{name} is not a routine", span)
@@ -450,8 +450,8 @@ class _Checker:
             if len(args) != len(r.params):
                 self.error(f"{name} takes {len(r.params)} arguments, {len(args)} given", span)
             else:
-                for a, prm in zip(args, r.params, strict=True):
-                    self.assignable(self.vtype(prm.type), self.infer(a, local), a.span)
+                for a, at, prm in zip(args, types, r.params, strict=True):
+                    self.assignable(self.vtype(prm.type), at, a.span)
             if not statement and r.ret is None:
                 self.error(f"procedure {name} used as a function", span)
             return sym.type
@@ -462,14 +462,13 @@ class _Checker:
                 self.error("STR_XTRT with 4 arguments is a procedure (the 4th receives the "
                            "substring); as a function it takes 3", span)
             else:
-                self.assignable(self.target(args[3], local), T.STRING, args[3].span)
-                for a, what in ((args[0], None), (args[1], "index"), (args[2], "length")):
-                    if what is None:
-                        at = self.infer(a, local)
-                        if at not in (T.STRING, T.UNKNOWN):
-                            self.error(f"STR_XTRT needs a STRING, not {at}", a.span)
-                    else:
-                        self.numeric(a, local, f"STR_XTRT {what}")
+                dest = self.target(args[3], local) if isinstance(args[3], A.Name) else types[3]
+                self.assignable(dest, T.STRING, args[3].span)
+                if types[0] not in (T.STRING, T.UNKNOWN):
+                    self.error(f"STR_XTRT needs a STRING, not {types[0]}", args[0].span)
+                for a, at, what in ((args[1], types[1], "index"), (args[2], types[2], "length")):
+                    if at not in (*_NUM, T.UNKNOWN):
+                        self.error(f"STR_XTRT {what} needs a number, not {at}", a.span)
             return T.STRING
         if key in BUILTINS:
             b = BUILTINS[key]
@@ -477,7 +476,7 @@ class _Checker:
                 n = b.min_args if b.min_args == b.max_args else f"{b.min_args} to {b.max_args}"
                 self.error(f"{name} takes {n} arguments, {len(args)} given", span)
             if b.ret is None and key == "ABS" and args:
-                return self.infer(args[0], local)
+                return types[0]
             return b.ret if b.ret is not None else T.UNKNOWN
         if key in SPECIAL:
             if len(args) != 1:

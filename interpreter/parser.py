@@ -11,6 +11,7 @@ from the first to the last token of its rule, keywords included (what lark's
 from __future__ import annotations
 
 import gc
+import math
 import re
 import sys
 import threading
@@ -25,6 +26,15 @@ from vrc.interpreter import ast as A
 from vrc.interpreter.errors import PdlSyntaxError, Span
 
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
+
+# Nesting limits. The checker, the compiler and the compiled closures recurse once or twice per
+# level of the AST; past these limits a program would exhaust Python's recursion limit (a
+# RecursionError instead of a diagnostic), so the parser stops it at the offending token.
+# MAX_PARSE_STACK bounds what grows the LALR stack: about 1 state per parenthesis or unary
+# operator, 2 per call or index, 4 per nested IF/WHILE/FOR (so some 290 parentheses or 70
+# nested IFs). MAX_CHAIN bounds left-nested operator chains (a + b + c ...), which do not.
+MAX_PARSE_STACK = 300
+MAX_CHAIN = 150
 
 _STMT_TYPES = tuple(t for t in A.Stmt.__args__)  # every statement node class
 
@@ -147,6 +157,8 @@ class _Engine:
                 if shift:
                     state_stack.append(arg)
                     value_stack.append(token)
+                    if len(state_stack) > MAX_PARSE_STACK:
+                        raise _too_deep(self.builder.file, token)
                     break
                 size, origin, call = arg
                 if call is None:  # a unit ?rule: its one child stays on the stack as the result
@@ -183,6 +195,13 @@ class _Engine:
     def _unexpected(self, token: Token, state: int) -> UnexpectedToken:
         expected = {s for s in self.states[state] if s.isupper()}
         return UnexpectedToken(token, expected)
+
+
+def _too_deep(file: str, tok: Token) -> PdlSyntaxError:
+    return PdlSyntaxError("the program nests too deeply here (parentheses, calls, indices or "
+                          "blocks): vrc accepts about 290 levels of parentheses or 70 nested "
+                          "blocks", Span(file, tok.line, tok.column, tok.end_line or tok.line,
+                                         tok.end_column or tok.column + 1))
 
 
 class _LexFallback(Exception):
@@ -319,6 +338,18 @@ class _Builder:
         self.file = "<string>"
         self._raw: list = []
         self.callbacks = None
+        self.chain: dict[int, int] = {}  # id(Binary) -> operator-chain depth, per parse
+
+    def _chained(self, node, a, b):
+        """Record the operator-chain depth of the Binary ``node`` over ``a`` and ``b``."""
+        chain = self.chain
+        d = 1 + max(chain.get(id(a), 0), chain.get(id(b), 0))
+        if d > MAX_CHAIN:
+            raise PdlSyntaxError(f"this expression chains more than {MAX_CHAIN} operators "
+                                 "(vrc's limit): split it with intermediate variables",
+                                 node.span)
+        chain[id(node)] = d
+        return node
 
     def _sp(self) -> Span:
         raw = self._raw
@@ -772,13 +803,13 @@ class _Builder:
 
     # ---------------------------------------------------------------- expressions
     def rel(self, a, op, b):
-        return A.Binary(str(op), a, b, self._sp())
+        return self._chained(A.Binary(str(op), a, b, self._sp()), a, b)
 
     def rel_eq(self, a, b):
-        return A.Binary("=", a, b, self._sp())
+        return self._chained(A.Binary("=", a, b, self._sp()), a, b)
 
     def binop(self, a, op, b):
-        return A.Binary(str(op).upper(), a, b, self._sp())
+        return self._chained(A.Binary(str(op).upper(), a, b, self._sp()), a, b)
 
     def not_op(self, e):
         return A.Unary("NOT", e, self._sp())
@@ -796,20 +827,23 @@ class _Builder:
 
     def int_lit(self, tok):
         text = str(tok).lower()
-        if text.startswith("0x"):
-            value = int(text[2:], 16)
-        elif text.startswith("0b"):
-            value = int(text[2:], 2)
-        elif text.startswith("0o"):
-            value = int(text[2:], 8)
-        else:
-            value = int(text)
-        if value > INT32_MAX + 1:
-            raise PdlSyntaxError(f"integer literal {tok} does not fit in 32 bits", self._tsp(tok))
-        return A.IntLit(value, self._tsp(tok))
+        base = {"0x": 16, "0b": 2, "0o": 8}.get(text[:2], 10)
+        digits = (text[2:] if base != 10 else text).lstrip("0") or "0"
+        # 32 binary digits at most: longer literals are refused before int() (which would
+        # also refuse decimal strings of more than 4300 digits with a ValueError)
+        if len(digits) > {16: 8, 2: 32, 8: 11, 10: 10}[base] or int(digits, base) > INT32_MAX + 1:
+            shown = text if len(text) <= 24 else text[:20] + "..."
+            raise PdlSyntaxError(f"integer literal {shown} does not fit in 32 bits",
+                                 self._tsp(tok))
+        return A.IntLit(int(digits, base), self._tsp(tok))
 
     def real_lit(self, tok):
-        return A.RealLit(float(str(tok)), self._tsp(tok))
+        value = float(str(tok))
+        if not math.isfinite(value):
+            text = str(tok)
+            shown = text if len(text) <= 24 else text[:20] + "..."
+            raise PdlSyntaxError(f"real literal {shown} is out of range", self._tsp(tok))
+        return A.RealLit(value, self._tsp(tok))
 
     def str_lit(self, tok):
         return A.StrLit(_unescape(str(tok)[1:-1]), self._tsp(tok))
@@ -907,6 +941,7 @@ def _parse_locked(text: str, file: str, start: str):
         raise PdlSyntaxError("program nests too deeply", Span(file, 1, 1, 1, 2)) from None
     finally:
         builder._raw = []
+        builder.chain.clear()
         if gc_was_on:
             gc.enable()
 
