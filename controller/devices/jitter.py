@@ -90,6 +90,9 @@ def main(argv=None) -> int:
     nominal = 1e3 / args.rate
     dev = sorted(abs(p - nominal) for p in periods)
     p99 = dev[min(len(dev) - 1, int(0.99 * len(dev)))]
+    worst = sorted(range(len(periods)), key=lambda i: -periods[i])[:3]
+    where = ", ".join(f"{periods[i]:.0f} ms after record {i + 1}" for i in sorted(worst))
+    print(f"longest gaps: {where}")
     print(f"records while MOVING: {len(moving)}; period median {statistics.median(periods):.2f} ms"
           f" (nominal {nominal:.1f}); jitter |period - nominal|: median "
           f"{statistics.median(dev):.2f} ms, p99 {p99:.2f} ms, max {dev[-1]:.2f} ms")

@@ -13,6 +13,7 @@ Commands (``help`` lists them)::
     estop
     io                       io $DIN[n] on|off      wait SECONDS | wait end | wait cycles N
     record start NAME [S]    record stop            play FILE.pdl
+    load FILE.pdl            activate NAME          (more programs beside the first)
     <any PDL2 statement>     e.g.  MOVE LINEAR TO home     $DOUT[3] := ON
 """
 
@@ -39,7 +40,8 @@ from vrc.planner.segment import JointState
 __all__ = ["COMMANDS", "PendantError", "PendantSession"]
 
 COMMANDS = ("drives", "status", "ovr", "jog", "frame", "step", "teach", "run", "hold", "start",
-            "reset", "estop", "io", "wait", "record", "play", "help", "quit", "exit")
+            "reset", "estop", "io", "wait", "record", "play", "load", "activate", "help", "quit",
+            "exit")
 
 _AXES = {"X": 0, "Y": 1, "Z": 2, "RX": 3, "RY": 4, "RZ": 5}
 
@@ -284,6 +286,46 @@ class PendantSession:
             raise PendantError("no program loaded (run FILE.pdl, or --program FILE)")
         self.unit.start_program()
         return f"running {self.unit.program_name}\n"
+
+    def _cmd_load(self, rest: str) -> str:
+        """Load another program beside the running one (the first one loaded becomes the
+        pendant's program)."""
+        if not rest:
+            raise PendantError("usage: load FILE.pdl")
+        path = Path(rest)
+        if self.unit.runtime is None or self.unit.program_name == "pendant":
+            self._load(path)
+            return f"loaded {self.unit.program_name}\n"
+        from vrc.interpreter.api import read_source
+        from vrc.interpreter.errors import PdlError
+
+        try:
+            text = read_source(path)
+        except OSError as exc:
+            raise PendantError(f"{path}: cannot read program: {exc.strerror}") from None
+        try:
+            name = self.unit.runtime.load_source(text, str(path))
+        except PdlError as exc:
+            raise PendantError(exc.message) from None
+        return f"loaded {name}\n"
+
+    def _cmd_activate(self, rest: str) -> str:
+        """ACTIVATE a loaded program (it runs beside the others)."""
+        name = rest.strip()
+        if not re.fullmatch(r"[A-Za-z_]\w*", name):
+            raise PendantError("usage: activate NAME")
+        self._require_drives()
+        if self.unit.runtime is None:
+            raise PendantError("no program loaded (load FILE.pdl)")
+        from vrc.interpreter.errors import PdlError
+
+        try:
+            self.unit.runtime.activate(name)
+        except PdlError as exc:
+            raise PendantError(exc.message) from None
+        if self.unit.state is UnitState.READY or self.unit.state is UnitState.ENDED:
+            self.unit.state = UnitState.RUNNING
+        return f"activated {name}\n"
 
     def _cmd_play(self, rest: str) -> str:
         if not rest:
