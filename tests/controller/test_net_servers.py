@@ -139,4 +139,11 @@ def test_session_reconnect_bad_clients_and_two_ports(cell):
     text.write(b"Q\n")
     text.flush()
     assert text.readline() == b"BYE\n"
+
+    # the state client disconnects and reconnects: the streamer notices and accepts again
+    last = stream.record()[0]
+    stream.sock.close()
+    stream = Stream(until)
+    seq, status, _ = stream.record()
+    assert seq > last and stream.record()[0] == seq + 1
     assert proc.poll() is None
