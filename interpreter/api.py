@@ -57,7 +57,26 @@ def present_programs(program: A.Program, file: str,
     dirs = [Path(file).parent, *search_dirs]
     names = {v.exported_from for v in program.vars if v.exported_from}
     names |= {r.exported_from for r in program.routines if r.exported_from}
+    names |= _program_names(program)
+    names.discard(program.name)
     return frozenset(n for n in names if find_program(n, dirs) is not None)
+
+
+def _program_names(program: A.Program) -> set[str]:
+    """Program names in ACTIVATE / DEACTIVATE / PAUSE / UNPAUSE and WHEN ... BY prog."""
+    out: set[str] = set()
+    todo: list = [program.body, *(r.body for r in program.routines if r.body)]
+    while todo:  # iterative: bodies nest as deep as the parser allows
+        x = todo.pop()
+        if isinstance(x, tuple):
+            todo.extend(x)
+        elif isinstance(x, A.ProgStmt):
+            out.update(x.progs)
+        elif isinstance(x, A.Event):
+            out.update(b for b in x.by if b.upper() != "ANY")
+        elif hasattr(x, "__dataclass_fields__"):
+            todo.extend(getattr(x, f) for f in x.__dataclass_fields__ if f != "span")
+    return out
 
 
 def check_source(text: str, file: str, known_programs=frozenset(),

@@ -41,7 +41,7 @@ CASES = [
     ("overflow", "run", H + "  i := 2147483647\n  i := i + 1\nEND t\n"),
     ("string_len", "run", H + "  s := 'abcd'\nEND t\n"),
     ("arm_ovr_range", "run", H + "  $ARM_OVR := 150\nEND t\n"),
-    ("unsupported_builtin", "run", H + "  SYS_CALL('ML', 'x')\nEND t\n"),
+    ("unsupported_builtin", "run", H + "  WIN_CLEAR(WIN_CLR_ALL)\nEND t\n"),
     ("unreachable", "run", H + "  p := POS(0, 0, 0, 0, 0, 0, 'UNREACHABLE')\n  MOVE TO p\nEND t\n"),
     ("call_stack", "run", "PROGRAM t\nVAR i : INTEGER\nROUTINE g(x : INTEGER)\nBEGIN\n  x := x DIV 0\nEND g\nROUTINE f\nBEGIN\n  g(i)\nEND f\nBEGIN\n  i := 1\n  f\nEND t\n"),
 ]

@@ -48,7 +48,7 @@ EXPECTED = {
     'overflow': ('integer overflow', 10, 8, []),
     'string_len': ('string of length 4 does not fit in STRING[3]', 9, 3, []),
     'arm_ovr_range': ('$ARM_OVR := 150 is out of range 0..100', 9, 3, []),
-    'unsupported_builtin': ('not supported in vrc: built-in routine SYS_CALL', 9, 3, []),
+    'unsupported_builtin': ('not supported in vrc: built-in routine WIN_CLEAR', 9, 3, []),
     'unreachable': ('unreachable position: outside the workspace', 10, 3, []),
     'call_stack': ('division by zero', 5, 8, ['f', 'g']),
 }
