@@ -18,9 +18,10 @@ from pathlib import PurePath
 
 from vrc.interpreter import ast as A
 from vrc.interpreter.builtins import BUILTINS, SPECIAL
+from vrc.interpreter.compile_devices import _FL_APPLIED, _FL_IGNORED, DEVICE_CALLS
 from vrc.interpreter.errors import Diagnostic, Severity, Span
 from vrc.interpreter.names import NameKind, field_names, is_predefined
-from vrc.interpreter.sysvars import CONSTANTS, PORTS, SYSVARS, TIMER, VType
+from vrc.interpreter.sysvars import CONSTANTS, DYNAMIC_SYSVARS, PORTS, SYSVARS, TIMER, VType
 
 T = VType
 _NUM = (T.INTEGER, T.REAL)
@@ -37,7 +38,7 @@ class _Sym:
 
 
 # WHEN events that vrc emulates; the others are accepted with a warning (error when enabled).
-EMULATED_EVENTS = frozenset({A.EventType.EVENT})
+EMULATED_EVENTS = frozenset({A.EventType.EVENT, A.EventType.ERRORNUM, A.EventType.ERRORCLASS})
 
 
 def check(program: A.Program, file: str | None = None,
@@ -336,9 +337,15 @@ class _Checker:
             for a in s.args:
                 self.infer(a, local)
             for w in s.withs:
-                if isinstance(w, A.WithAssign):
-                    self.assignable(self.target(w.target, local), self.infer(w.value, local),
-                                    w.value.span)
+                if not isinstance(w, A.WithAssign):
+                    self.error("OPEN FILE takes WITH $FL_... = value clauses", w.span)
+                    continue
+                self.infer(w.value, local)
+                name = w.target.name if isinstance(w.target, A.SysVar) else None
+                if name is None:
+                    self.error("OPEN FILE WITH needs a $FL_ system variable", w.target.span)
+                elif name not in _FL_APPLIED and name not in _FL_IGNORED:
+                    self.warning(f"OPEN FILE WITH {name} is not emulated in vrc", w.target.span)
         elif isinstance(s, A.CloseFile):
             self.infer(s.lun, local)
         elif isinstance(s, A.ArmStmt):
@@ -429,6 +436,8 @@ class _Checker:
         return self.infer(e, local)
 
     def sysvar(self, e: A.SysVar) -> VType:
+        if e.name in DYNAMIC_SYSVARS:
+            return DYNAMIC_SYSVARS[e.name]
         if e.name in SYSVARS or e.name in PORTS or e.name == TIMER:
             return SYSVARS[e.name].type if e.name in SYSVARS else T.UNKNOWN
         if is_predefined(e.name, NameKind.SYSVAR):
@@ -478,6 +487,10 @@ class _Checker:
             if b.ret is None and key == "ABS" and args:
                 return types[0]
             return b.ret if b.ret is not None else T.UNKNOWN
+        if key in DEVICE_CALLS:  # device statements written as calls (compile_devices)
+            if not statement and key not in ("ENCODE", "DECODE"):
+                self.error(f"{name} is a procedure, not a function", span)
+            return T.UNKNOWN
         if key in SPECIAL:
             if len(args) != 1:
                 self.error(f"{name} takes 1 arguments, {len(args)} given", span)
