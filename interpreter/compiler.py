@@ -38,6 +38,7 @@ from vrc.interpreter.compile_base import (
 )
 from vrc.interpreter.compile_cond import CondMixin, ErrorEventMixin
 from vrc.interpreter.compile_devices import DeviceMixin
+from vrc.interpreter.compile_events import EventsMixin
 from vrc.interpreter.compile_expr import ExprMixin
 from vrc.interpreter.compile_motion import MotionMixin
 from vrc.interpreter.compile_stmt import StmtMixin
@@ -70,7 +71,8 @@ def compile_program(node: A.Program, rt) -> CompiledProgram:
     return cp
 
 
-class _Compiler(ExprMixin, StmtMixin, MotionMixin, CondMixin, ErrorEventMixin, DeviceMixin):
+class _Compiler(EventsMixin, ExprMixin, StmtMixin, MotionMixin, CondMixin, ErrorEventMixin,
+                DeviceMixin):
     """Compiles one program; each mixin contributes the ``s_X`` / ``e_X`` methods of its concern."""
 
     def __init__(self, cp: CompiledProgram, rt):
