@@ -380,7 +380,9 @@ BUILTINS: dict[str, Builtin] = {
     "STR_LEN": Builtin(1, 1, _I, lambda env, s: len(_str(s))),
     "STR_CAT": Builtin(2, 2, _S, lambda env, a, b: _str(a) + _str(b)),
     "STR_LOC": Builtin(2, 2, _I, _str_loc),
-    "STR_XTRT": Builtin(3, 3, _S, _str_xtrt),
+    # STR_XTRT(s, start, len) as a function, or STR_XTRT(s, start, len, dest) as a procedure
+    "STR_XTRT": Builtin(3, 4, _S, lambda env, s, a, n, *_: (_str_xtrt(env, s, a, n),) * 2,
+                        outs=(3,), out_only=(3,)),
     "STR_DEL": Builtin(3, 3, None, _str_del, outs=(0,)),
     "STR_INS": Builtin(3, 3, None, _str_ins, outs=(0,)),
     "CHR": Builtin(1, 1, _S, _chr),

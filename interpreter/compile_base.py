@@ -125,7 +125,10 @@ class _Type:
             if t is Vector:
                 return v
         elif k == "ARRAY":
-            if t is PdlArray and v.dims == self.dims:
+            if t is PdlArray and (v.dims == self.dims or (
+                    len(v.dims) == len(self.dims)
+                    and all(d is None or d == n for d, n in zip(self.dims, v.dims,
+                                                                strict=True)))):
                 return v.copy()
         elif k == "RECORD":
             if t is PdlRecord and v.type_name == self.rec:

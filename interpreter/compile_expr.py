@@ -65,7 +65,9 @@ class ExprMixin:
         return c
 
     def expr(self, e, scope: _Scope, consts_extra: dict | None = None):
-        method = getattr(self, "e_" + type(e).__name__)
+        method = getattr(self, "e_" + type(e).__name__, None)
+        if method is None:  # an expression no compiler module handles yet: fails when reached
+            return _raiser(_unsupported(f"the {type(e).__name__} expression", e.span))
         if consts_extra is not None:
             saved = getattr(self, "_consts_extra", None)
             self._consts_extra = consts_extra
@@ -418,9 +420,16 @@ class ExprMixin:
             elem_t = self._designator_type(e, scope)  # declared element type (None: unknown)
             if elem_t is not None and elem_t.kind == "ANY":
                 elem_t = None
+            base_t = self._designator_type(e.base, scope)
+            fresh_jointpos = base_t is not None and base_t.kind == "JOINTPOS"
 
             def set_index(fr, v):
                 b = base_get(fr)
+                if b is UNINIT and fresh_jointpos:
+                    # an element of a JOINTPOS never assigned: the others read as 0 (vrc's
+                    # choice; the controller's own value is not documented publicly)
+                    data = getattr(fr.rt.arm, "arm_data", None)
+                    b = JointPos((0.0,) * (data(1).dof if data is not None else 6))
                 ii = tuple(_int_of(f(fr), span) for f in idx)
                 if isinstance(b, NodeList):
                     node = _index_get(b, ii, span)

@@ -21,6 +21,7 @@ from vrc.interpreter.compile_base import (
     _int_of,
     _is_designator,
     _noop,
+    _raiser,
     _Return,
     _Scope,
     _slice_pred,
@@ -114,7 +115,9 @@ class StmtMixin:
         return True, gblk
 
     def stmt(self, s, scope: _Scope):
-        method = getattr(self, "s_" + type(s).__name__)
+        method = getattr(self, "s_" + type(s).__name__, None)
+        if method is None:  # a statement the grammar knows and no compiler module handles yet
+            return False, _raiser(_unsupported(f"the {type(s).__name__} statement", s.span))
         return method(s, scope)
 
     def s_Label(self, s, scope):

@@ -94,7 +94,9 @@ class _Compiler(EventsMixin, ExprMixin, StmtMixin, MotionMixin, CondMixin, Error
 
     def type_of(self, t: A.TypeRef, consts: dict) -> _Type:
         if isinstance(t, A.ArrayType):
-            dims = tuple(int(self.const_value(d, consts)) for d in t.dims)
+            # ARRAY[*] (open, routine parameters only): None takes any size
+            dims = tuple(None if isinstance(d, A.OpenDim) else int(self.const_value(d, consts))
+                         for d in t.dims)
             return _Type("ARRAY", dims=dims, elem=self.type_of(t.elem, consts))
         if isinstance(t, A.PathType):
             node = self.cp.types.get(t.node.upper())
