@@ -131,6 +131,7 @@ def test_session_reconnect_bad_clients_and_two_ports(cell):
     text_err = stderr.read_text()
     assert "traj_server.pdl:" in text_err and "index 21 out of range 1..20" in text_err
     assert "Traceback" not in text_err
+    assert "paced to the wall clock" in text_err  # a socket is open: vrc says so
     seq1 = stream.record()[0]
     assert stream.record()[0] == seq1 + 1  # still streaming
     text.write(b"N\n")
