@@ -40,12 +40,15 @@ class Cell:
 class Frame:
     """Activation record: routine locals ``loc`` and the program run it belongs to."""
 
-    __slots__ = ("loc", "rt", "run")
+    __slots__ = ("hoist", "loc", "rt", "run")
 
     def __init__(self, run, nloc: int):
         self.run = run
         self.rt = run.rt
         self.loc = [UNINIT] * nloc
+        #: results of the user functions a statement calls inside its expressions, computed
+        #: (possibly waiting) before the expression is evaluated: slot -> value
+        self.hoist: dict | None = None
 
 
 class _Goto(Exception):
@@ -318,3 +321,23 @@ def _check_sysvar(name: str, v, span: Span):
         lo, hi = spec.lo, spec.hi
         raise _err(f"{name} := {format_value(v)} is out of range {lo:g}..{hi:g}", span)
     return v
+
+
+def _run_hoists(fr, hoists):
+    """Generator: call the statement's hoisted user functions in order (they may wait) and
+    keep their results in ``fr.hoist`` for the expression to read."""
+    h = fr.hoist
+    if h is None:
+        h = fr.hoist = {}
+    for slot, call in hoists:
+        h[slot] = yield from call(fr)
+
+
+def _with_hoists(hoists, fn):
+    """``fn(fr)`` evaluated after the hoisted calls: a generator function returning it."""
+
+    def gen(fr):
+        yield from _run_hoists(fr, hoists)
+        return fn(fr)
+
+    return gen

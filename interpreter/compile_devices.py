@@ -18,6 +18,7 @@ from vrc.interpreter.compile_base import (
     _err,
     _int_of,
     _is_designator,
+    _run_hoists,
     _unsupported,
     type_name,
 )
@@ -157,7 +158,7 @@ class DeviceMixin:
     # ------------------------------------------------------------ WRITE
     def s_Write(self, s: A.Write, scope):
         lun = self.expr(s.lun, scope)
-        items = self._encode_items(s.items, scope)
+        items, hoists = self.hoisted(lambda: self._encode_items(s.items, scope))
         span = s.span
 
         def text(fr) -> str:
@@ -213,6 +214,12 @@ class DeviceMixin:
                 return
             fr.run.sv["$FL_STS"] = 0
 
+        if hoists:  # items call user functions that may wait: evaluate them first
+            def write_hoisted(fr):
+                yield from _run_hoists(fr, hoists)
+                write(fr)
+
+            return True, write_hoisted
         return False, write
 
     # ------------------------------------------------------------ READ

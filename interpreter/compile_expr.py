@@ -52,6 +52,18 @@ from vrc.interpreter.values import (
 class ExprMixin:
     """Compiles expressions, built-in calls and assignment targets."""
 
+    def hoisted(self, compile_fn):
+        """Compile with hoisting of user function calls: ``(fn, hoists)``; with hoists, run
+        ``_run_hoists(fr, hoists)`` (a generator) before calling ``fn(fr)``."""
+        saved = getattr(self, "_hoists", None)
+        self._hoists = []
+        try:
+            fn = compile_fn()
+            hoists = tuple(self._hoists)
+        finally:
+            self._hoists = saved
+        return fn, hoists
+
     def cond(self, e, scope, what: str):
         f = self.expr(e, scope)
         span = e.span
@@ -137,7 +149,7 @@ class ExprMixin:
         info = self.cp.routines.get(key)
         if info is not None:
             call = self._call_gen(e.name, (), span, scope)
-            return lambda fr: _run_sync(call(fr), e.name, span)
+            return self._user_function(call, e.name, span)
         if key in BUILTINS:
             return self.builtin_call(e.name, (), span, scope)
         if is_predefined(key, NameKind.CONSTANT) or is_predefined(key, NameKind.BUILTIN):
@@ -256,8 +268,18 @@ class ExprMixin:
         info = self._user_routine(e.name)
         if info is not None:
             call = self._call_gen(e.name, e.args, e.span, scope)
-            return lambda fr: _run_sync(call(fr), e.name, e.span)
+            return self._user_function(call, e.name, e.span)
         return self.builtin_call(e.name, e.args, e.span, scope)
+
+    def _user_function(self, call, name: str, span: Span):
+        """A user function called in an expression: hoisted when the statement being compiled
+        collects hoists (it may then wait, e.g. a READ inside), else run through at once."""
+        hoists = getattr(self, "_hoists", None)
+        if hoists is not None and not self.in_action:
+            slot = id(call)
+            hoists.append((slot, call))
+            return lambda fr: fr.hoist[slot]
+        return lambda fr: _run_sync(call(fr), name, span)
 
     def builtin_call(self, name: str, args, span: Span, scope, statement: bool = False):
         key = name.upper()

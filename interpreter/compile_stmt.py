@@ -23,6 +23,7 @@ from vrc.interpreter.compile_base import (
     _noop,
     _raiser,
     _Return,
+    _run_hoists,
     _Scope,
     _slice_pred,
     _sync_actions,
@@ -138,11 +139,29 @@ class StmtMixin:
                 setter(fr, result)
 
             return True, assign_call
-        val = self.expr(s.value, scope)
+        val, hoists = self.hoisted(lambda: self.expr(s.value, scope))
         setter = self.setter(s.target, scope)
+        if hoists:
+            def assign_hoisted(fr):
+                yield from _run_hoists(fr, hoists)
+                setter(fr, val(fr))
+
+            return True, assign_hoisted
         return False, lambda fr: setter(fr, val(fr))
 
     def s_CallStmt(self, s: A.CallStmt, scope):
+        (waits, fn), hoists = self.hoisted(lambda: self._call_stmt(s, scope))
+        if not hoists:
+            return waits, fn
+        gfn = _as_gen(waits, fn)
+
+        def call_hoisted(fr):  # arguments call user functions that may wait: those first
+            yield from _run_hoists(fr, hoists)
+            yield from gfn(fr)
+
+        return True, call_hoisted
+
+    def _call_stmt(self, s: A.CallStmt, scope):
         info = self._user_routine(s.name)
         if info is not None:
             call = self._call_gen(s.name, s.args, s.span, scope)
@@ -158,9 +177,20 @@ class StmtMixin:
         return False, fn
 
     def s_If(self, s: A.If, scope):
-        cond = self.cond(s.cond, scope, "IF")
+        cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "IF"))
         tw, tfn = self.block(s.then, scope)
         ew, efn = self.block(s.orelse, scope)
+        if hoists:  # the condition calls user functions that may wait
+            ctg, ceg = _as_gen(tw, tfn), _as_gen(ew, efn)
+
+            def if_hoisted(fr):
+                yield from _run_hoists(fr, hoists)
+                if cond(fr):
+                    yield from ctg(fr)
+                else:
+                    yield from ceg(fr)
+
+            return True, if_hoisted
         if not (tw or ew):
             return False, lambda fr: tfn(fr) if cond(fr) else efn(fr)
         tg, eg = _as_gen(tw, tfn), _as_gen(ew, efn)
@@ -174,7 +204,7 @@ class StmtMixin:
         return True, if_gen
 
     def s_Select(self, s: A.Select, scope):
-        sel = self.expr(s.expr, scope)
+        sel, hoists = self.hoisted(lambda: self.expr(s.expr, scope))
         cases = []
         for c in s.cases:
             vals = [self.expr(v, scope) for v in c.values]
@@ -186,6 +216,8 @@ class StmtMixin:
         span = s.span
 
         def select(fr):
+            if hoists:
+                yield from _run_hoists(fr, hoists)
             v = sel(fr)
             for vals, body in cases:
                 for f in vals:
@@ -224,8 +256,23 @@ class StmtMixin:
         return True, for_gen
 
     def s_While(self, s: A.While, scope):
-        cond = self.cond(s.cond, scope, "WHILE")
+        cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "WHILE"))
         w, body = self.block(s.body, scope)
+        if hoists:
+            hbody = _as_gen(w, body)
+
+            def while_hoisted(fr):
+                rt = fr.rt
+                while True:
+                    yield from _run_hoists(fr, hoists)
+                    if not cond(fr):
+                        return
+                    yield from hbody(fr)
+                    rt.slice_left -= 1
+                    if rt.slice_left <= 0:
+                        yield _slice_pred()
+
+            return True, while_hoisted
         if not w:
             def while_fast(fr):
                 rt = fr.rt
@@ -249,7 +296,7 @@ class StmtMixin:
         return True, while_gen
 
     def s_Repeat(self, s: A.Repeat, scope):
-        cond = self.cond(s.cond, scope, "UNTIL")
+        cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "UNTIL"))
         w, body = self.block(s.body, scope)
         gbody = _as_gen(w, body)
 
@@ -257,6 +304,8 @@ class StmtMixin:
             rt = fr.rt
             while True:
                 yield from gbody(fr)
+                if hoists:
+                    yield from _run_hoists(fr, hoists)
                 if cond(fr):
                     return
                 rt.slice_left -= 1
@@ -274,7 +323,14 @@ class StmtMixin:
         return False, goto
 
     def s_Return(self, s: A.Return, scope):
-        val = self.expr(s.value, scope) if s.value is not None else None
+        val, hoists = self.hoisted(lambda: self.expr(s.value, scope)) if s.value is not None \
+            else (None, ())
+        if hoists:
+            def ret_hoisted(fr):
+                yield from _run_hoists(fr, hoists)
+                raise _Return(val(fr))
+
+            return True, ret_hoisted
 
         def ret(fr):
             raise _Return(val(fr) if val is not None else None)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
 from vrc.controller.devices import HostDevices
 from vrc.interpreter.api import check_source
 from vrc.interpreter.device_codes import FlStatus
@@ -103,3 +104,61 @@ def test_programs_loaded_by_sys_call_share_routines_data_and_keep_their_own_moti
     assert len(reported) == 1 and reported[0].span.line == 9
     assert "index 3 out of range 1..2" in reported[0].message
     assert rt.running["MAIN"].done and rt.running["MAIN"].error is None
+
+
+WAITING_FUNCTIONS = """PROGRAM waits NOHOLD
+VAR n, k : INTEGER
+  log : STRING[80]
+ROUTINE slow(x : INTEGER) : INTEGER
+BEGIN
+  DELAY 100
+  RETURN(x * 2)
+END slow
+ROUTINE ready : BOOLEAN
+BEGIN
+  DELAY 50
+  RETURN(TRUE)
+END ready
+ROUTINE via : INTEGER
+BEGIN
+  RETURN(slow(3))
+END via
+BEGIN
+  log := ''
+  IF ready THEN
+    log := STR_CAT(log, 'if ')
+  ENDIF
+  SELECT slow(2) OF
+    CASE (4):
+      log := STR_CAT(log, 'select ')
+  ENDSELECT
+  n := slow(1) + slow(10)
+  k := 0
+  WHILE slow(k) < 4 DO
+    k := k + 1
+  ENDWHILE
+  WRITE LUN_CRT (log, n, ' ', k, ' ', via, NL)
+END waits
+"""
+
+
+def test_functions_that_wait_can_be_called_inside_expressions(tmp_path):
+    rt = _runtime_of(tmp_path, WAITING_FUNCTIONS)
+    rt.activate("waits")
+    t = 0.0
+    while not rt.idle and t < 5.0:
+        rt.step(t)
+        t += 0.01
+    assert "".join(rt.console) == "if select 22 2 6\n"
+    # every DELAY of every call took its time: ready 50, SELECT 100, two calls 200, three
+    # WHILE tests 300, via 100 ms (steps of 10 ms)
+    assert t == pytest.approx(0.75, abs=0.025)
+
+
+def _runtime_of(tmp_path, text):
+    clock = Clock()
+    rt = Runtime(FakeArm(clock), FakeIo(clock), devices=HostDevices(tmp_path))
+    program, diags = check_source(text, "waits.pdl")
+    assert program is not None, diags
+    rt.load(program)
+    return rt
