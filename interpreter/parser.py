@@ -153,7 +153,7 @@ class _Engine:
                 try:
                     shift, arg = states[state_stack[-1]][ttype]
                 except KeyError:
-                    raise self._unexpected(token, state_stack[-1]) from None
+                    raise self._unexpected(token, state_stack[-1], value_stack) from None
                 if shift:
                     state_stack.append(arg)
                     value_stack.append(token)
@@ -192,8 +192,12 @@ class _Engine:
             if state_stack[-1] == end_state:
                 return value_stack[-1]
 
-    def _unexpected(self, token: Token, state: int) -> UnexpectedToken:
+    def _unexpected(self, token: Token, state: int, values=()) -> UnexpectedToken:
         expected = {s for s in self.states[state] if s.isupper()}
+        if expected == {"_DCOLON"} and values and type(values[-1]) is Token:
+            # a statement keyword that could only start a label (`end::`): the keyword itself
+            # is what is out of place (e.g. END where ENDIF is missing)
+            return UnexpectedToken(values[-1], set())
         return UnexpectedToken(token, expected)
 
 
@@ -506,16 +510,15 @@ class _Builder:
 
     def routine_def(self, head, *rest):
         name, params, ret, frm = head
-        consts, vars_, body, end = [], [], (), None
+        consts, vars_, end = [], [], None
         for item in rest:
             if isinstance(item, tuple) and item[0] == "const":
                 consts.extend(item[1])
             elif isinstance(item, tuple) and item[0] == "var":
                 vars_.extend(item[1])
-            elif isinstance(item, tuple) and item[0] == "body":
-                body = item[1]
-            elif isinstance(item, Token):
+            elif isinstance(item, Token) and item.type == "NAME":
                 end = str(item)
+        body = _stmts(rest)
         return A.Routine(str(name), params, ret, frm, tuple(consts), tuple(vars_), body, end,
                          self._tsp(name))
 
@@ -524,9 +527,6 @@ class _Builder:
 
     def param_group(self, names, type_):
         return [A.Param(str(n), type_, self._tsp(n)) for n in names]
-
-    def body_block(self, *stmts):
-        return ("body", _stmts(stmts))
 
     def main_body(self, *items):
         cycle = bool(items) and isinstance(items[0], Token) and items[0].type == "CYCLE_KW"
@@ -949,6 +949,19 @@ def _parse_locked(text: str, file: str, start: str):
 def _syntax_error(exc: UnexpectedInput, text: str, file: str) -> PdlSyntaxError:
     line = getattr(exc, "line", 1) or 1
     col = getattr(exc, "column", 1) or 1
+    wanted = getattr(exc, "allowed", None) or getattr(exc, "expected", None) or ()
+    at = exc.pos_in_stream if isinstance(exc, UnexpectedCharacters) else getattr(
+        getattr(exc, "token", None), "start_pos", None)
+    if set(wanted) == {"_DCOLON"} and isinstance(at, int):
+        # After a statement keyword that could only start a label (`end::`), the keyword
+        # itself is out of place (END where an ENDIF is missing): point at it.
+        m = re.search(r"([A-Za-z_][A-Za-z0-9_]*)[ \t]*$", text[:at])
+        if m is not None:
+            start = m.start(1)
+            kw_line = text.count("\n", 0, start) + 1
+            kw_col = start - (text.rfind("\n", 0, start) + 1) + 1
+            return PdlSyntaxError(f"unexpected {m.group(1).upper()!r}",
+                                  Span(file, kw_line, kw_col, kw_line, kw_col + len(m.group(1))))
     if isinstance(exc, UnexpectedCharacters):
         ch = text[exc.pos_in_stream] if 0 <= exc.pos_in_stream < len(text) else "?"
         return PdlSyntaxError(f"unexpected character {ch!r}", Span(file, line, col, line, col + 1))

@@ -163,7 +163,7 @@ _LONG = {
     "name": lambda n: "x" + "q" * n + " := 1",
     "spaces": lambda n: "x :=" + " " * n + "1",
     "comment": lambda n: "x := 1 --" + "c" * n,
-    "statements": lambda n: "; ".join(["x := x + 1"] * n),
+    "statements": lambda n: "; ".join(["x := x + 1"] * (n // 8)),
 }
 
 

@@ -172,3 +172,40 @@ def test_latin1_nel_byte_in_comment_keeps_line_numbers():
     (err,) = [d for d in diags if d.severity is Severity.ERROR]
     assert (err.span.line, err.span.col) == (5, 8)
     assert render(err, text).splitlines()[1] == "    x := y"
+
+
+def test_end_and_read_as_labels():
+    # `end::` / `read::` with GOTO end / GOTO read (a real C4G server); the program's END
+    # still ends it, and a routine body may hold such labels too
+    src = """PROGRAM lbl NOHOLD
+VAR n : INTEGER
+ROUTINE r
+VAR k : INTEGER
+BEGIN
+  k := 0
+read::
+  k := k + 1
+  IF k < 3 THEN
+    GOTO read
+  ENDIF
+END r
+BEGIN
+  n := 0
+read::
+  n := n + 1
+  IF n > 2 THEN
+    GOTO end
+  ENDIF
+  GOTO read
+end::
+  r
+END lbl
+"""
+    prog, diags = check_source(src, "lbl.pdl")
+    assert diags == []
+    from vrc.interpreter import ast as A
+
+    assert [s.name for s in prog.body if isinstance(s, A.Label)] == ["read", "end"]
+    assert [s.name for s in prog.routines[0].body if isinstance(s, A.Label)] == ["read"]
+    _, diags = check_source(src.replace("GOTO end", "GOTO ende"), "lbl.pdl")
+    assert [d.message for d in diags] == ["GOTO to undefined label ende"]
