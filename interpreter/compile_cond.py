@@ -36,7 +36,11 @@ class CondMixin:
         self.in_action = saved
         self._edges = None
         nodisable, span = s.nodisable, s.span
-        has_other = any(k is A.EventKind.OTHER for k, *_ in whens)
+        # events vrc does not emulate: defining the condition is fine, enabling it is the error
+        unemulated = [w for k, *w in whens if k in _UNEMULATED_EVENTS]
+        has_other = bool(unemulated)
+        if unemulated:
+            span = unemulated[0][2]
 
         from vrc.interpreter.runtime import CondState
 
@@ -86,14 +90,15 @@ class CondMixin:
         return edge
 
 
-_MOTION_EVENTS = frozenset(k for k in A.EventKind if k not in (A.EventKind.BOOL,
-                                                               A.EventKind.OTHER))
+_UNEMULATED_EVENTS = frozenset(k for k in (getattr(A.EventKind, "OTHER", None),
+                                            getattr(A.EventKind, "AT_VIA", None)) if k)
+_MOTION_EVENTS = frozenset(k for k in A.EventKind if k is not A.EventKind.BOOL
+                           and k not in _UNEMULATED_EVENTS)
 
 
 def _enable(cond, span: Span) -> None:
     if getattr(cond, "has_other", False):
-        raise _unsupported("ERRORCLASS / ERRORNUM / EVENT / HOLD condition events",
-                           getattr(cond, "span", span))
+        raise _unsupported("WHEN AT VIA", getattr(cond, "span", span))
     cond.enabled = True
     cond.prev = {}
     for cell in cond.edges:

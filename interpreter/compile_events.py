@@ -106,11 +106,7 @@ class EventsMixin:
             return _raiser(_unsupported("WHEN HOLD", span))
         return super().e_Event(e, scope)  # ERRORNUM / ERRORCLASS: compile_cond
 
-    def s_ConditionDef(self, s: A.ConditionDef, scope):
-        for w in s.whens:
-            if w.kind is A.EventKind.AT_VIA:
-                return False, _raiser(_unsupported("WHEN AT VIA", w.span))
-        return super().s_ConditionDef(s, scope)
+    # WHEN AT VIA: the definition is accepted; enabling it is "not supported" (compile_cond)
 
     # ------------------------------------------------------------ motion
     def s_ArmStmt(self, s: A.ArmStmt, scope):

@@ -135,7 +135,10 @@ END t
 @pytest.mark.parametrize("stmt, what, line", [
     ("MOVE ABOUT VEC(0, 0, 1) BY 10 IN TOOL", "MOVE ABOUT", 10),
     ("SIGNAL SEGMENT trail", "SIGNAL SEGMENT", 10),
-    ("CONDITION[3]:\n    WHEN AT VIA DO\n      x := 1\n  ENDCONDITION", "WHEN AT VIA", 11),
+    # defining it is fine (real servers define AT VIA conditions they never enable): enabling
+    # it is reaching it
+    ("CONDITION[3]:\n    WHEN AT VIA DO\n      x := 1\n  ENDCONDITION\n  ENABLE CONDITION[3]",
+     "WHEN AT VIA", 11),
 ])
 def test_unsupported_only_when_reached(stmt, what, line):
     src = f"""PROGRAM t
