@@ -109,6 +109,8 @@ class ServoRun:
     faults: tuple[Fault, ...] = ()
     final_state: MasterState = MasterState.RUNNING
     bus_load: float = 0.0
+    #: per-cycle values of the sim's ``probes`` (name → (k, …) array)
+    extra: dict = field(default_factory=dict)
 
     @property
     def error(self) -> np.ndarray:
@@ -153,6 +155,12 @@ class ServoSim:
     servo: ServoLaw | None = None
     #: called for every frame on the bus from the first boot-up on (e.g. a ``can.Logger``)
     listeners: list = field(default_factory=list)
+    #: the work cell (obstacles, contact surfaces, commanded force) of the task-space laws
+    cell: object | None = None
+    #: a world acting on the plant (``drives.plant.ExternalForce``, e.g. the cell's contact)
+    world: object | None = None
+    #: name → callable() sampled after each cycle's feedback into ``ServoRun.extra``
+    probes: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.law = ControlLaw.parse(self.law) if isinstance(self.law, str) else self.law
@@ -161,7 +169,8 @@ class ServoSim:
         self.plant = self.plant if self.plant is not None else self.robot
         self.params = self.params if self.params is not None else axis_params(self.robot)
         if self.servo is None:
-            self.servo = make_law(self.law, self.model, self.gains or self.robot.gains)
+            self.servo = make_law(self.law, self.model, self.gains or self.robot.gains,
+                                  cell=self.cell)
         self.system: DriveSystem | None = None
         self.master: CanopenMaster | None = None
 
@@ -194,6 +203,8 @@ class ServoSim:
             drive_bus, self.params, dynamics=self.plant, q0=np.asarray(q0, float),
             inner_rate_hz=self.inner_rate_hz, can_fd=self.profile.fd,
         )
+        if self.world is not None:
+            self.system.plant.set_external_force(self.world)
         config = MasterConfig(
             node_ids=tuple(range(1, n + 1)),
             torque_mode=self.law.setpoint is SetpointKind.TORQUE,
@@ -271,6 +282,8 @@ class ServoSim:
         p_q = _sample_many(reference, ts + self.position_lead)[0]
         now_q = _sample_many(reference, ts)[0]
         send = master.bus.send
+        probes = tuple(self.probes.items())
+        probed = {name: [] for name, _ in probes}
         stop_at = None
         k = 0
         for k in range(steps):
@@ -286,6 +299,8 @@ class ServoSim:
             for frame in frames:
                 send(frame)
             q[k], qd[k], tau[k] = fb.q, fb.qd, cmd.torque
+            for name, probe in probes:
+                probed[name].append(probe())
             system.advance(dt)
             if master.faults and stop_at is None:
                 stop_at = t + stop_after_fault_s
@@ -297,6 +312,7 @@ class ServoSim:
         return ServoRun(
             self.law, self.profile, ts[:k], now_q[:k], q[:k], qd[:k], tau[:k], compute[:k],
             wall, tuple(master.faults), master.state, stats.load if stats else 0.0,
+            {name: np.array(values) for name, values in probed.items()},
         )
 
     def close(self) -> None:

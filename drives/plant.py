@@ -32,6 +32,15 @@ class ArmDynamics(Protocol):
         ...
 
 
+class ExternalForce(Protocol):
+    """A world acting on the arm (e.g. penalty contact with a surface): queried once per
+    integration step, before the step, with the state at its start."""
+
+    def generalized_force(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Joint-side generalised force Jᵀ f (n,) [N·m] at joint state q (n,) rad, q̇ (n,) rad/s."""
+        ...
+
+
 class Plant:
     """Joint state (q, q̇) of the arm and its integrator.
 
@@ -51,6 +60,12 @@ class Plant:
         self.h = h
         self.tau_ext = np.zeros(self.n)
         self._ext = False
+        self.external: ExternalForce | None = None
+
+    def set_external_force(self, source: ExternalForce | None) -> None:
+        """A state-dependent generalised force (contact) added at every step from now on; None
+        removes it. Kept apart from the drives' torques and from :meth:`set_external_torque`."""
+        self.external = source
 
     def set_external_torque(self, tau: np.ndarray) -> None:
         """A joint-side disturbance torque (n,) [N·m] added from now on."""
@@ -67,11 +82,15 @@ class Plant:
         h = self.h
         q, qd, qdd = self.q, self.qd, self.qdd
         ext = self.tau_ext if self._ext else None
+        world = None if self.external is None else self.external.generalized_force
         array = np.array
         tau = None
         for _ in range(n):
             tau = array(torque(q.tolist(), qd.tolist()))
-            qdd = fd(q, qd, tau if ext is None else tau + ext)
+            applied = tau if ext is None else tau + ext
+            if world is not None:
+                applied = applied + world(q, qd)
+            qdd = fd(q, qd, applied)
             qd = qd + h * qdd
             q = q + h * qd
         self.q, self.qd, self.qdd = q, qd, qdd
@@ -85,6 +104,8 @@ class Plant:
             return
         if self._ext:
             tau = tau + self.tau_ext
+        if self.external is not None:
+            tau = tau + self.external.generalized_force(self.q, self.qd)
         h = self.h
         if any_locked:
             qd = np.where(locked, 0.0, self.qd)

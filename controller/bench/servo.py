@@ -19,7 +19,7 @@ TARGETS = {"computed-torque": 20.0, "decentralized": 20.0}
 def run(quick: bool = False) -> BenchReport:
     """Measure every law; ``quick`` runs each once on a shorter stretch (smoke test)."""
     from vrc.controller.model import load_robot
-    from vrc.controller.servo import ControlLaw, CycloidTrajectory
+    from vrc.controller.servo import JOINT_LAWS, CycloidTrajectory
     from vrc.controller.sim import ServoSim, reference_scenario
 
     robot = load_robot("puma560")
@@ -29,7 +29,7 @@ def run(quick: bool = False) -> BenchReport:
                                       reference.period / 4, dwell=0.0)
     repeats = 1 if quick else 3
     rows = []
-    for law in ControlLaw:
+    for law in JOINT_LAWS:
         factors, compute = [], []
         for _ in range(repeats):
             sim = ServoSim(robot, law)

@@ -12,7 +12,7 @@ import argparse
 import json
 
 from vrc.controller.errors import UsageError
-from vrc.controller.servo import ControlLaw, ServoError
+from vrc.controller.servo import JOINT_LAWS, ControlLaw, ServoError
 
 HELP = "servo-law tracking errors on the emulated drive bus (RMS / max joint error per law)"
 
@@ -39,7 +39,7 @@ def execute(args: argparse.Namespace) -> int:
     if not -0.9 < args.mass_error < 10.0:
         raise UsageError(f"--mass-error must be in (-0.9, 10), got {args.mass_error}")
     robot = load_robot(args.robot)
-    laws = [ControlLaw(c) for c in args.control] if args.control else list(ControlLaw)
+    laws = [ControlLaw(c) for c in args.control] if args.control else list(JOINT_LAWS)
     reference = reference_scenario(robot, args.fraction)
     cases = [(law.value, law, None) for law in laws]
     if args.mass_error and ControlLaw.COMPUTED_TORQUE in laws:

@@ -85,6 +85,9 @@ class Robot:
         self._coul_mean = 0.5 * self.gear_ratio * (self.motor_coulomb_pos + self.motor_coulomb_neg)
         self._coul_half = 0.5 * self.gear_ratio * (self.motor_coulomb_pos - self.motor_coulomb_neg)
         self._inv_smoothing = 1.0 / COULOMB_SMOOTHING
+        from vrc.controller.model.spec import CartesianSpec
+
+        self.cartesian = spec.cartesian or CartesianSpec.default_for(self.dof)
         g = spec.gains
         self.gains = Gains(*(arr(getattr(g, f.name)) for f in dataclasses.fields(g)))
         tool = np.eye(4)
@@ -144,6 +147,40 @@ class Robot:
         """Geometric Jacobian (6, n) of the tool point: rows [v; ω] in base-frame axes."""
         return pin.computeFrameJacobian(self.model, self.data, q, self._tool_id,
                                         pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+
+    def jdot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """J̇(q, q̇) q̇ (6,) of the tool point: its classical acceleration [a; α] at q̈ = 0, base
+        axes (the drift term of ẍ = J q̈ + J̇ q̇)."""
+        pin.forwardKinematics(self.model, self.data, q, qd, self._zero)
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, self._tool_id,
+                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return acc.vector.copy()
+
+    def link_points(self, q: np.ndarray) -> np.ndarray:
+        """(n + 2, 3) m: the origins of DH frames 0 … n and the tool point, base frame. Link i
+        (1 … n) is the segment from point i − 1 to point i; the tool is the last segment."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pts = [self.data.oMi[j].translation.copy() for j in range(1, self.dof + 1)]
+        pts.append(pin.updateFramePlacement(self.model, self.data, self._flange_id).translation)
+        pts.append(pin.updateFramePlacement(self.model, self.data, self._tool_id).translation)
+        return np.array(pts)
+
+    def point_jacobian(self, q: np.ndarray, link: int, point: np.ndarray) -> np.ndarray:
+        """(3, n): linear-velocity Jacobian of ``point`` (3,) m fixed to ``link`` (1 … n + 1, the
+        segment index of :meth:`link_points`; n + 1 is the tool), at the kinematics of the last
+        :meth:`link_points` call with the same ``q``."""
+        del q  # the caller has just evaluated link_points(q): reuse its placements
+        jac = np.zeros((3, self.dof))
+        k = min(link, self.dof)
+        if k == 0:
+            return jac
+        # column j: z_j × (p − o_j), joint j's axis z_j through o_j (revolute)
+        z = np.array([self.data.oMi[j].rotation[:, 2] for j in range(1, k + 1)]).T
+        d = point[:, None] - np.array([self.data.oMi[j].translation for j in range(1, k + 1)]).T
+        jac[0, :k] = z[1] * d[2] - z[2] * d[1]
+        jac[1, :k] = z[2] * d[0] - z[0] * d[2]
+        jac[2, :k] = z[0] * d[1] - z[1] * d[0]
+        return jac
 
     def ik(self, pose: np.ndarray, cnfg: str | None = None, seed: np.ndarray | None = None,
            cnfg_care: bool = True) -> np.ndarray:

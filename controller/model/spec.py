@@ -49,6 +49,22 @@ everywhere in Python)::
     vel_kp = [...]                   # drive velocity PI, N·m·s/rad (motor side)
     vel_ki = [...]                   # drive velocity PI integral, 1/s
 
+    [cartesian]                      # optional: Cartesian laws (seed 000), one value per row
+    task = ["x", "y", "z", "rx", "ry", "rz"]   # task-space rows: tool position, rotation vector
+    kp = [...]                       # 1/s², Cartesian stiffness of the error law
+    kv = [...]                       # 1/s, Cartesian damping of the error law
+    singular_sigma = 0.02            # damped inverse below this smallest singular value of J
+    damping_max = 0.05               # damping factor at σ_min = 0 (variable damping, Chiaverini)
+    link_radius = 0.06               # m, the links as capsules for obstacle clearance
+    repulsion_gain = 2.0e-3          # Khatib's K, N·m^n
+    repulsion_exponent = 2           # Khatib's n
+    repulsion_cutoff = 0.10          # m: no repulsion beyond this clearance
+    force_ki = 5.0                   # 1/s: integral of the force error (hybrid law), 0 = open loop
+    force_kv = 40.0                  # 1/s: damping of the normal motion (hybrid law)
+
+Without a ``[cartesian]`` table, the task is every row the arm can serve (x, y for a 2-joint
+arm, all six otherwise) with the gains kp = 400, kv = 40 (ω = 20 rad/s, critically damped).
+
 Validation errors are one line naming the file, the field and the bad value.
 """
 
@@ -63,7 +79,8 @@ from typing import Any
 import numpy as np
 from vrc.controller.errors import RobotFileError
 
-__all__ = ["GainSpec", "JointSpec", "RobotSpec", "parse_robot_file", "parse_robot_text"]
+__all__ = ["TASK_ROWS", "CartesianSpec", "GainSpec", "JointSpec", "RobotSpec", "parse_robot_file",
+           "parse_robot_text"]
 
 
 @dataclass(frozen=True)
@@ -106,6 +123,33 @@ class GainSpec:
     vel_ki: tuple[float, ...]
 
 
+TASK_ROWS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+@dataclass(frozen=True)
+class CartesianSpec:
+    """Gains of the Cartesian laws: ``task`` row indices into (x, y, z, rx, ry, rz); ``kp``,
+    ``kv`` one per row (1/s², 1/s); damped inverse, link capsules and Khatib repulsion."""
+
+    task: tuple[int, ...]
+    kp: tuple[float, ...]
+    kv: tuple[float, ...]
+    singular_sigma: float = 0.02
+    damping_max: float = 0.05
+    link_radius: float = 0.06
+    repulsion_gain: float = 2.0e-3
+    repulsion_exponent: float = 2.0
+    repulsion_cutoff: float = 0.10
+    force_ki: float = 5.0
+    force_kv: float = 40.0
+
+    @classmethod
+    def default_for(cls, dof: int) -> CartesianSpec:
+        """x, y for a 2-joint arm, all six rows otherwise; kp = 400, kv = 40."""
+        task = (0, 1) if dof == 2 else tuple(range(min(dof, 6)))
+        return cls(task, (400.0,) * len(task), (40.0,) * len(task))
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """A validated robot description (the content of one TOML file)."""
@@ -122,6 +166,7 @@ class RobotSpec:
     home: tuple[float, ...]  # radians, one per joint: where the arm starts
     gains: GainSpec
     path: str = field(default="", compare=False)
+    cartesian: CartesianSpec | None = None
 
     @property
     def dof(self) -> int:
@@ -129,7 +174,7 @@ class RobotSpec:
         return len(self.joints)
 
 
-_TOP_KEYS = {"robot", "tool", "joint", "gains"}
+_TOP_KEYS = {"robot", "tool", "joint", "gains", "cartesian"}
 _ROBOT_KEYS = {"name", "description", "source", "illustrative", "gravity", "nominal_payload",
                "home_deg"}
 _TOOL_KEYS = {"xyz", "zyz_deg"}
@@ -221,6 +266,38 @@ class _Reader:
         return _Reader(self.source, value, where)
 
 
+_CARTESIAN_KEYS = {"task", "kp", "kv", "singular_sigma", "damping_max", "link_radius",
+                   "repulsion_gain", "repulsion_exponent", "repulsion_cutoff", "force_ki",
+                   "force_kv"}
+
+
+def _cartesian(reader: _Reader, dof: int) -> CartesianSpec:
+    reader.check_keys(_CARTESIAN_KEYS)
+    task_raw = reader.raw("task")
+    if not isinstance(task_raw, list) or not task_raw or len(set(task_raw)) != len(task_raw) \
+            or any(r not in TASK_ROWS for r in task_raw) or len(task_raw) > dof:
+        reader.fail("task", f"must be distinct rows of {', '.join(TASK_ROWS)}, at most one per "
+                    f"joint ({dof})", task_raw)
+    m = len(task_raw)
+    defaults = CartesianSpec.default_for(dof)
+    return CartesianSpec(
+        task=tuple(TASK_ROWS.index(r) for r in task_raw),
+        kp=reader.vector("kp", m, positive=True),
+        kv=reader.vector("kv", m, positive=True),
+        singular_sigma=reader.number("singular_sigma", defaults.singular_sigma, positive=True),
+        damping_max=reader.number("damping_max", defaults.damping_max, positive=True),
+        link_radius=reader.number("link_radius", defaults.link_radius, non_negative=True),
+        repulsion_gain=reader.number("repulsion_gain", defaults.repulsion_gain,
+                                     non_negative=True),
+        repulsion_exponent=reader.number("repulsion_exponent", defaults.repulsion_exponent,
+                                         positive=True),
+        repulsion_cutoff=reader.number("repulsion_cutoff", defaults.repulsion_cutoff,
+                                       positive=True),
+        force_ki=reader.number("force_ki", defaults.force_ki, non_negative=True),
+        force_kv=reader.number("force_kv", defaults.force_kv, non_negative=True),
+    )
+
+
 def _joint(reader: _Reader) -> JointSpec:
     reader.check_keys(_JOINT_KEYS)
     link = reader.table_of("link")
@@ -300,6 +377,7 @@ def parse_robot_text(text: str, source: str = "<robot>") -> RobotSpec:
     gains_reader = top.table_of("gains")
     gains_reader.check_keys(set(_GAIN_KEYS))
     gains = GainSpec(**{k: gains_reader.vector(k, n, positive=True) for k in _GAIN_KEYS})
+    cartesian = _cartesian(top.table_of("cartesian"), n) if "cartesian" in data else None
     name = robot.string("name")
     if not name.isidentifier():
         robot.fail("name", "must be an identifier", name)
@@ -323,6 +401,7 @@ def parse_robot_text(text: str, source: str = "<robot>") -> RobotSpec:
         home=home,
         gains=gains,
         path=source,
+        cartesian=cartesian,
     )
 
 

@@ -4,6 +4,7 @@ and error figures."""
 from vrc.controller.servo.delay import predict_state
 from vrc.controller.servo.errors import ServoError
 from vrc.controller.servo.laws import (
+    JOINT_LAWS,
     ComputedTorqueLaw,
     ControlLaw,
     DecentralizedLaw,
@@ -22,6 +23,7 @@ from vrc.controller.servo.model import ServoModel
 from vrc.controller.servo.reference import CycloidTrajectory, exercise_trajectory
 
 __all__ = [
+    "JOINT_LAWS",
     "ComputedTorqueLaw",
     "ControlLaw",
     "CycloidTrajectory",

@@ -29,6 +29,13 @@ class ControlLaw(StrEnum):
     FEEDFORWARD = "feedforward"
     PD_GRAVITY = "pd-gravity"
     COMPUTED_TORQUE = "computed-torque"
+    CARTESIAN = "cartesian"  # seed 000: operational-space law (controller/servo/cartesian.py)
+    HYBRID = "hybrid"  # seed 000: constrained motion with a normal force (servo/hybrid.py)
+
+    @property
+    def is_joint_space(self) -> bool:
+        """The four joint-space laws of seed 001 (they need no work cell)."""
+        return self in JOINT_LAWS
 
     @property
     def setpoint(self) -> SetpointKind:
@@ -45,6 +52,11 @@ class ControlLaw(StrEnum):
         except ValueError:
             names = ", ".join(m.value for m in cls)
             raise ServoError(f"unknown control law {text!r} (choose one of {names})") from None
+
+
+#: the joint-space laws (seed 001), in the order of the servo tables
+JOINT_LAWS = (ControlLaw.DECENTRALIZED, ControlLaw.FEEDFORWARD, ControlLaw.PD_GRAVITY,
+              ControlLaw.COMPUTED_TORQUE)
 
 
 @dataclass(frozen=True)
@@ -229,10 +241,17 @@ class ComputedTorqueLaw(ServoLaw):
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
 
 
-def make_law(law: ControlLaw | str, model: ServoModel, gains: object | None = None) -> ServoLaw:
+def make_law(law: ControlLaw | str, model: ServoModel, gains: object | None = None,
+             cell: object | None = None) -> ServoLaw:
     """Build ``law`` on ``model`` with default gains from ``gains`` (a robot's ``gains`` record
-    with ``pd_kp``, ``pd_kd``, ``ct_kp``, ``ct_kd``; defaults to ``model.gains``)."""
+    with ``pd_kp``, ``pd_kd``, ``ct_kp``, ``ct_kd``; defaults to ``model.gains``). The Cartesian
+    and hybrid laws take their gains from ``model.cartesian`` and obstacles and contact from
+    the work ``cell`` (:class:`controller.cell.Cell`)."""
     law = ControlLaw.parse(law) if isinstance(law, str) else law
+    if not law.is_joint_space:
+        from vrc.controller.servo.task_laws import make_task_law
+
+        return make_task_law(law, model, cell)
     if law is ControlLaw.DECENTRALIZED:
         return DecentralizedLaw(model.dof)
     if law is ControlLaw.FEEDFORWARD:

@@ -100,3 +100,27 @@ def exercise_trajectory(
     # A shorter stroke at the same velocity would need more acceleration: keep a at its fraction.
     period = np.where(short, np.maximum(2.0 * distance / v, np.sqrt(TWO_PI * distance / a)), period)
     return CycloidTrajectory(c - distance / 2.0, distance, period, dwell)
+
+
+@dataclass(frozen=True)
+class PlannedReference:
+    """A planner ``Segment`` (``duration``, ``sample_many(ts)`` → Samples) in the shape the servo
+    simulation samples: ``sample(t)`` → :class:`JointReference`, ``sample_many(t)`` → q, q̇, q̈
+    each (k, n)."""
+
+    segment: object
+
+    @property
+    def duration(self) -> float:
+        """s."""
+        return float(self.segment.duration)
+
+    def sample(self, t: float) -> JointReference:
+        """The joint reference at ``t`` s."""
+        q, qd, qdd = self.sample_many(np.array([float(t)]))
+        return JointReference(q[0], qd[0], qdd[0])
+
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, q̇, q̈ (k, n) at times ``t`` (k,) s."""
+        s = self.segment.sample_many(np.asarray(t, dtype=float))
+        return s.q, s.qd, s.qdd

@@ -12,6 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 from vrc.controller.servo import (
+    JOINT_LAWS,
     ComputedTorqueLaw,
     ControlLaw,
     FrictionCompensation,
@@ -194,7 +195,8 @@ def test_decentralized_streams_the_reference_position_only():
 
 def test_law_names_and_setpoint_kinds():
     assert {law.value for law in ControlLaw} == {
-        "decentralized", "feedforward", "pd-gravity", "computed-torque"}
+        "decentralized", "feedforward", "pd-gravity", "computed-torque", "cartesian", "hybrid"}
+    assert [law for law in ControlLaw if law.is_joint_space] == list(JOINT_LAWS)
     assert ControlLaw.parse("pd-gravity").setpoint is SetpointKind.TORQUE
     assert ControlLaw.DECENTRALIZED.setpoint is SetpointKind.POSITION
     with pytest.raises(ServoError, match="computed-torque"):

@@ -13,7 +13,7 @@ import tomllib
 import numpy as np
 import pytest
 from vrc.controller.model.euler import pose_from_pdl
-from vrc.controller.servo import ControlLaw
+from vrc.controller.servo import JOINT_LAWS
 from vrc.controller.unit import ControlUnit, RunOptions
 
 from tests.integration.conftest import PROGRAMS, run_vrc
@@ -50,7 +50,7 @@ def _name_of(pose: np.ndarray, taught: dict[str, np.ndarray]) -> str:
     raise AssertionError(f"motion to an untaught position {pose[:3, 3]}")
 
 
-@pytest.mark.parametrize("control", [law.value for law in ControlLaw])
+@pytest.mark.parametrize("control", [law.value for law in JOINT_LAWS])
 def test_pack_three_cycles_with_each_control_law(control):
     unit, summary = _run_unit("pack", control, cycles=3)
     assert summary.exit_code == 0, summary.message

@@ -22,7 +22,13 @@ import pytest
 from scipy.optimize import fsolve
 from vrc.controller.master import MasterState
 from vrc.controller.model import Robot, load_robot, load_spec
-from vrc.controller.servo import ControlLaw, CycloidTrajectory, FrictionCompensation, PdGravityLaw
+from vrc.controller.servo import (
+    JOINT_LAWS,
+    ControlLaw,
+    CycloidTrajectory,
+    FrictionCompensation,
+    PdGravityLaw,
+)
 from vrc.controller.sim import ServoSim, reference_scenario
 
 
@@ -46,7 +52,7 @@ def _run(robot, law, reference, **kw):
 
 @pytest.fixture(scope="module")
 def table(puma, reference):
-    return {law: _run(puma, law, reference) for law in ControlLaw}
+    return {law: _run(puma, law, reference) for law in JOINT_LAWS}
 
 
 def test_every_law_completes_the_motion_without_fault(table, reference):
@@ -113,7 +119,7 @@ def test_computed_torque_error_obeys_the_second_order_error_law(puma):
     assert np.sqrt(np.mean(residual**2)) < 0.2 * scale
 
 
-@pytest.mark.parametrize("law", list(ControlLaw))
+@pytest.mark.parametrize("law", JOINT_LAWS)
 def test_default_gains_give_a_well_damped_step_response(puma, law):
     # A 10 mrad set-point step on every axis with the robot file's gains, on the arm with its
     # friction: no real overshoot, settled to 2 % within half a second. (The torque laws get
