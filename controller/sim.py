@@ -205,6 +205,8 @@ class ServoSim:
         )
         if self.world is not None:
             self.system.plant.set_external_force(self.world)
+            if hasattr(self.servo, "sensor"):  # the world's force sensor feeds the law
+                self.servo.sensor = self.world
         config = MasterConfig(
             node_ids=tuple(range(1, n + 1)),
             torque_mode=self.law.setpoint is SetpointKind.TORQUE,
@@ -282,6 +284,8 @@ class ServoSim:
         p_q = _sample_many(reference, ts + self.position_lead)[0]
         now_q = _sample_many(reference, ts)[0]
         send = master.bus.send
+        if hasattr(self.servo, "reset_clock"):  # laws with a time profile (hybrid: λ(t))
+            self.servo.reset_clock(self.command_lead, dt)
         probes = tuple(self.probes.items())
         probed = {name: [] for name, _ in probes}
         stop_at = None

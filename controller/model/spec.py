@@ -59,7 +59,7 @@ everywhere in Python)::
     repulsion_gain = 2.0e-3          # Khatib's K, N·m^n
     repulsion_exponent = 2           # Khatib's n
     repulsion_cutoff = 0.10          # m: no repulsion beyond this clearance
-    force_ki = 5.0                   # 1/s: integral of the force error (hybrid law), 0 = open loop
+    force_ki = 20.0                  # 1/s: integral of the force error (hybrid law), 0 = open loop
     force_kv = 40.0                  # 1/s: damping of the normal motion (hybrid law)
 
 Without a ``[cartesian]`` table, the task is every row the arm can serve (x, y for a 2-joint
@@ -140,7 +140,7 @@ class CartesianSpec:
     repulsion_gain: float = 2.0e-3
     repulsion_exponent: float = 2.0
     repulsion_cutoff: float = 0.10
-    force_ki: float = 5.0
+    force_ki: float = 20.0
     force_kv: float = 40.0
 
     @classmethod
