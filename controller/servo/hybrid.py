@@ -20,6 +20,11 @@ the tangent plane and the orientation, the normal direction gets the force
 f = −(λ + k_i ∫ (λ − f_n,measured) dt) n plus a damping of the normal speed, and the cell's
 friction coefficient feeds μ λ forward along the desired sliding direction.
 
+Both laws add k_i ∫ (λ − f_n,measured) dt to λ when a force sensor is attached (:attr:`sensor`,
+the plant contact's reading): with an exact model the seed's open-loop λ∇F already gives the
+force, the integral takes up what model errors (masses × 1.2 lift the tip off the curve) and
+joint friction at rest hold back.
+
 λ(t) is the cell file's ``[contact]`` force (the PDL2 subset has no force statement, so the
 command lives in the cell), timed from the start of the motion (:meth:`reset_clock`).
 """

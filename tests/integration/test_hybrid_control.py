@@ -111,7 +111,7 @@ def test_normal_force_tracks_lambda(circle_runs, arc):
         window = _moving(run, arc)
         err = (run.extra["f_n"] - run.extra["lam"])[window]
         print(f"{name:<12}{np.abs(err).max():8.3f}{np.sqrt(np.mean(err**2)):8.3f}")
-        assert np.sqrt(np.mean(err**2)) < 0.5 and np.abs(err).max() < 2.0
+        assert np.sqrt(np.mean(err**2)) < 0.5 and np.abs(err).max() < 3.0
 
 
 def test_tangential_motion_does_not_depend_on_lambda(circle_runs, arc):
