@@ -57,3 +57,31 @@ class PenaltyContact:
         f = fn * n - (s.friction * fn / speed) * vt
         self.force, self.normal_force, self.penetration = f, fn, -d
         return jac.T @ f
+
+
+class CellContact:
+    """Every surface of a work cell in contact with the tool (a sum of :class:`PenaltyContact`);
+    the force sensor reads the cell's ``[contact]`` surface (else the first surface)."""
+
+    def __init__(self, robot: object, cell: object) -> None:
+        self.parts = [PenaltyContact(robot, s) for s in cell.surfaces]
+        sensed = cell.contact_surface
+        self.sensed = next((p for p in self.parts if p.surface is sensed), self.parts[0])
+        self._zero = np.zeros(robot.dof)
+
+    @property
+    def normal_force(self) -> float:
+        """N: the sensed surface's normal force at the last step."""
+        return self.sensed.normal_force
+
+    @property
+    def force(self) -> np.ndarray:
+        """(3,) N: the sensed surface's contact force at the last step (base axes)."""
+        return self.sensed.force
+
+    def generalized_force(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Σ J_vᵀ f (n,) N·m over the surfaces."""
+        total = self._zero
+        for part in self.parts:
+            total = total + part.generalized_force(q, qd)
+        return total

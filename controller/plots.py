@@ -46,8 +46,21 @@ def plot_trace(trace: dict, path: str | Path, tau_limit: np.ndarray | None = Non
             for sign in (1, -1):
                 ax3.axhline(sign * tau_limit[i - 1], color=line.get_color(), ls=":", lw=0.8)
     ax3.set(title="joint torque (dotted: peak limits)", xlabel="t [s]", ylabel="N·m")
+    if "f_n" in trace and np.nanmax(trace["f_n"]) > 0:
+        force = ax3.twinx()
+        force.plot(t, trace["f_n"], "k", lw=1.2)
+        force.set_ylabel("contact force [N] (black)")
     ax3.legend(fontsize=7, ncol=3)
+    cell = "clearance_m" in trace
     ax4 = fig.add_subplot(2, 2, 4, projection="3d")
+    if cell and np.isfinite(trace["clearance_m"]).any():
+        # the path coloured by the clearance to the nearest obstacle (mm)
+        sc = ax4.scatter(trace["x"], trace["y"], trace["z"], c=1e3 * trace["clearance_m"],
+                         s=2, cmap="viridis")
+        fig.colorbar(sc, ax=ax4, shrink=0.6, label="clearance [mm]")
+        inset = ax2.twinx()
+        inset.plot(t, 1e3 * trace["clearance_m"], "k", lw=1.2)
+        inset.set_ylabel("clearance [mm] (black)")
     ax4.plot(trace["x"], trace["y"], trace["z"], lw=1)
     ax4.set(title="TCP path", xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
     if title:

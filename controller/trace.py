@@ -5,7 +5,9 @@ Columns (n = number of joints; angles in rad, torques in N·m, positions in m):
 velocities (rad/s); ``tau1..taun`` commanded joint torques; ``e1..en`` following errors
 (desired − measured); ``x y z`` TCP position (m) and ``a e r`` Z-Y-Z Euler angles (deg);
 ``line`` the program line being executed (0 when none); ``io`` the I/O changes of this cycle,
-``;``-separated as ``$DOUT[1]=1``.
+``;``-separated as ``$DOUT[1]=1``. With a work cell, ``extra`` columns follow: ``clearance_m``
+(smallest link–obstacle clearance, m; empty without obstacles) and ``f_n`` (the force sensor's
+normal contact force, N).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class TraceRow:
     tcp: np.ndarray
     line: int = 0
     io: str = ""
+    extra: tuple[float, ...] = ()
 
 
 class TraceWriter:
@@ -47,12 +50,12 @@ class TraceWriter:
 
     FLUSH_EVERY = 256
 
-    def __init__(self, path: str | Path, n: int):
+    def __init__(self, path: str | Path, n: int, extra: tuple[str, ...] = ()):
         self.path = Path(path)
         self.n = n
         self._file: TextIO = self.path.open("w", newline="", encoding="utf-8")
         self._csv = csv.writer(self._file)
-        self._csv.writerow(trace_columns(n))
+        self._csv.writerow([*trace_columns(n), *extra])
         self._rows = 0
 
     def write(self, row: TraceRow) -> None:
@@ -63,6 +66,7 @@ class TraceWriter:
             values += [f"{v:.9g}" for v in arr]
         values += [f"{v:.9g}" for v in row.tcp]
         values += [str(row.line), row.io]
+        values += ["" if v != v else f"{v:.9g}" for v in row.extra]  # NaN: empty
         self._csv.writerow(values)
         self._rows += 1
         if self._rows % self.FLUSH_EVERY == 0:
@@ -94,5 +98,5 @@ def read_trace(path: str | Path) -> dict[str, np.ndarray | list[str]]:
     out: dict[str, np.ndarray | list[str]] = {}
     for k, name in enumerate(header):
         col = [r[k] for r in rows]
-        out[name] = col if name == "io" else np.array([float(v) for v in col])
+        out[name] = col if name == "io" else np.array([float(v) if v else np.nan for v in col])
     return out

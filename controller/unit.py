@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 from vrc.controller.arm_port import ArmAdapter
+from vrc.controller.cell import load_cell
+from vrc.controller.cell_monitor import CellMonitor
 from vrc.controller.errors import UsageError
 from vrc.controller.io_image import IoImage
 from vrc.controller.io_scenario import IoEngine, IoScenario, PortKind, Signal, load_scenario
@@ -117,6 +119,7 @@ class RunOptions:
     blocked_after: float = 10.0  # s without any possible progress → blocked
     inject: tuple[Injection, ...] = ()
     bus: str = "lockstep"  # or "virtual[:NAME]", "socketcan:CHANNEL" (threaded, real time)
+    cell: Path | None = None  # work cell file (obstacles, contact surfaces, commanded force)
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,7 @@ class RunSummary:
     moves: int
     io_changes: int
     trace_rows: int = 0
+    task_report: str = ""  # the task-space laws' line (singularities, clearance, contact force)
 
     def to_json(self) -> str:
         """One JSON object."""
@@ -170,6 +174,8 @@ class RunSummary:
                      f"max error at arrival {self.max_arrival_error_mm:.3f} mm"
                      + (f" ({self.settle_timeouts} settling time-outs)"
                         if self.settle_timeouts else ""))
+        if self.task_report:
+            lines.append(f"  {self.task_report}")
         lines.append(f"  bus load            {self.bus_load_percent:9.1f} %  "
                      f"(cycle {self.bus_cycle_ms:g} ms)")
         lines.append("  joint   max follow err [deg]   peak torque / limit [N·m]")
@@ -210,6 +216,8 @@ class ControlUnit:
         if not 1.0 <= options.override <= 100.0:
             raise UsageError(f"--override: must be within 1..100 %, got {options.override:g}")
         self.scenario = load_scenario(options.io_file) if options.io_file else IoScenario()
+        self.cell = load_cell(options.cell) if options.cell else None
+        self.cell_monitor = CellMonitor(self.robot, self.cell) if self.cell else None
         self.io = IoImage(on_change=self._io_changed)
         self.io_engine = IoEngine(self.scenario, self.io.set_signal)
         n = self.robot.dof
@@ -249,7 +257,15 @@ class ControlUnit:
     def _make_servo(self):
         """The servo layer on the configured bus: lock-step (default) or a live interface."""
         if self.options.bus == "lockstep":
-            return ServoSim(self.robot, self.law, plant=self.plant)
+            world = self.cell_monitor.contact if self.cell_monitor else None
+            try:
+                return ServoSim(self.robot, self.law, plant=self.plant, cell=self.cell,
+                                world=world)
+            except ServoError as exc:
+                raise UsageError(f"--control {self.law.value}: {exc}") from None
+        if not self.law.is_joint_space or self.cell is not None:
+            raise UsageError(f"--bus {self.options.bus}: the work cell and the task-space laws "
+                             "run on the lock-step bus only")
         from vrc.controller.live import LiveServo, parse_bus
 
         try:
@@ -488,8 +504,12 @@ class ControlUnit:
             self._io_mark = len(self.io.changes)
             a, e, r = matrix_to_zyz(tcp[:3, :3])
             tcp6 = np.array([tcp[0, 3], tcp[1, 3], tcp[2, 3], a, e, r])
+            extra = self.cell_monitor.sample(self.q) if self.cell_monitor else ()
             self._trace.write(TraceRow(t, ref.q, self.q, self.qd, self.tau, tcp6,
-                                       _current_line(self.runtime), ";".join(map(str, changes))))
+                                       _current_line(self.runtime), ";".join(map(str, changes)),
+                                       extra))
+        elif self.cell_monitor is not None:
+            self.cell_monitor.sample(self.q)
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunSummary:
         """Run the loaded program to its end (or --cycles / --until); return the summary."""
@@ -500,7 +520,9 @@ class ControlUnit:
         with contextlib.ExitStack() as stack:
             if opts.trace is not None:
                 try:
-                    self._trace = stack.enter_context(TraceWriter(opts.trace, self.robot.dof))
+                    extra = self.cell_monitor.columns if self.cell_monitor else ()
+                    self._trace = stack.enter_context(
+                        TraceWriter(opts.trace, self.robot.dof, extra))
                 except OSError as exc:
                     raise UsageError(f"--trace: cannot write {opts.trace}: {exc.strerror}") \
                         from None
@@ -601,7 +623,17 @@ class ControlUnit:
             bus_load_percent=round(load, 2), bus_cycle_ms=self.cycle_s * 1e3,
             moves=len(self.arm.requests), io_changes=len(self.io.changes),
             trace_rows=self._trace.rows if self._trace is not None else 0,
+            task_report=self._task_report(),
         )
+
+    def _task_report(self) -> str:
+        parts = []
+        report = getattr(getattr(self.servo, "servo", None), "report", None)
+        if report is not None:
+            parts.append(report.describe())
+        if self.cell_monitor is not None:
+            parts.append(self.cell_monitor.describe())
+        return "; ".join(p for p in parts if p)
 
 
 def _current_line(rt) -> int:

@@ -22,6 +22,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="variable file (default: PROGRAM.var beside the program)")
     parser.add_argument("--io", type=Path, metavar="FILE",
                         help="I/O scenario (default: PROGRAM.io.toml beside the program)")
+    parser.add_argument("--cell", type=Path, metavar="FILE",
+                        help="work cell: obstacles, contact surfaces, commanded force "
+                             "(default: PROGRAM.cell.toml beside the program)")
     parser.add_argument("--cycles", type=_positive_int, metavar="N",
                         help="stop after N iterations of BEGIN CYCLE")
     parser.add_argument("--until", type=_positive_float, metavar="SECONDS",
@@ -141,6 +144,7 @@ def execute(args: argparse.Namespace) -> int:
         io_file=_companion(program, args.io, ".io.toml"),
         cycles=args.cycles, until=args.until, override=args.override, realtime=args.realtime,
         trace=trace, can_log=args.can_log, inject=tuple(args.inject), bus=args.bus,
+        cell=_companion(program, args.cell, ".cell.toml"),
     )
     out = sys.stderr if args.json else sys.stdout
 

@@ -7,11 +7,13 @@ c(φ) = p₀ + φ u), Θ = h(φ) with J_h = ∂h/∂φ = J⁻¹ c'(φ) and h'' =
     τ = λ(t) ∇F(Θ) + τ_φ,   τ_φ = M(Θ) (J_h τ'_φ + h'' φ̇²) + C(Θ, Θ̇) Θ̇ + G(Θ),
     τ'_φ = φ̈_d + K_v (φ̇_d − φ̇) + K_p (φ_d − φ)
 
-— the seed's [α]_φ = M J_h, β_φ = C + M J̇_h φ̇ + G. F(Θ) = −d(K(Θ)) is the depth into the
-material (d the cell surface's signed distance), so ∇F = −J_vᵀ n and λ > 0 presses. The model
-terms are evaluated at the measured Θ (which is h(φ) up to the contact's penetration λ/k); φ, φ̇
-are the tip's projection on the curve, from direct kinematics. The desired φ_d(t) is the
-projection of the joint reference's Cartesian image, so any MOVE along the curve serves.
+— the seed's [α]_φ = M J_h, β_φ = C + M J̇_h φ̇ + G — plus a damping of the normal speed,
+M J⁻¹ (−k_vn (v·n) n), for the compliant surface (zero while the tip slides on the curve).
+F(Θ) = −d(K(Θ)) is the depth into the material (d the cell surface's signed distance), so
+∇F = −J_vᵀ n and λ > 0 presses. The model terms are evaluated at the measured Θ (which is h(φ)
+up to the contact's penetration λ/k); φ, φ̇ are the tip's projection on the curve, from direct
+kinematics. The desired φ_d(t) is the projection of the joint reference's Cartesian image, so
+any MOVE along the curve serves.
 
 **6-axis arm on a surface** (:class:`HybridForceMotionLaw`, hybrid position/force): in the
 surface frame at the tool point (normal n, the selection of the force direction; the tool frame
@@ -26,15 +28,18 @@ force, the integral takes up what model errors (masses × 1.2 lift the tip off t
 joint friction at rest hold back.
 
 λ(t) is the cell file's ``[contact]`` force (the PDL2 subset has no force statement, so the
-command lives in the cell), timed from the start of the motion (:meth:`reset_clock`).
+command lives in the cell), timed from the moment the reference reaches the surface: while the
+reference's tool point is more than :data:`ENGAGE` off the surface (a program's approach and
+retreat moves) the arm is position-controlled by the Cartesian law instead.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-from vrc.controller.servo.cartesian import damped_inverse, pose_error
+from vrc.controller.servo.cartesian import CartesianLaw, damped_inverse, pose_error
 from vrc.controller.servo.errors import ServoError
 from vrc.controller.servo.laws import (
     ControlLaw,
@@ -45,7 +50,24 @@ from vrc.controller.servo.laws import (
     SetpointKind,
 )
 
-__all__ = ["ConstrainedCurveLaw", "HybridForceMotionLaw", "make_hybrid_law"]
+__all__ = ["ENGAGE", "ConstrainedCurveLaw", "HybridForceMotionLaw", "make_hybrid_law"]
+
+#: m: the force law acts while the reference's tool point is within this of the surface (or in
+#: it); farther away the arm is position-controlled (approach and retreat moves of a program)
+ENGAGE = 0.002
+
+
+@dataclass(frozen=True)
+class _HybridReport:
+    """Normal-force tracking |λ − f_n| (N) over ``cycles`` cycles."""
+
+    cycles: int
+    max_error: float
+    rms_error: float
+
+    def describe(self) -> str:
+        return (f"hybrid: force error max {self.max_error:.2f} N, rms {self.rms_error:.2f} N "
+                f"over {self.cycles} cycles")
 
 
 class _ForceClock:
@@ -81,6 +103,30 @@ class _HybridBase(ServoLaw):
         self.lam = 0.0  # this cycle's commanded normal force, N
         self.integral = 0.0  # ∫ (λ − f_n) dt, N·s
         self.dt = 0.001
+        self.cycles = 0
+        self.sq_sum = 0.0
+        self.max_force_error = 0.0
+        # Away from the surface the arm is position-controlled (the Cartesian law); the force
+        # law takes over while the reference's tool point is on the surface (within ENGAGE).
+        self.free = CartesianLaw(model, spec)
+        self.engaged = False
+
+    def _free_motion(self, ref: JointReference, fb: JointFeedback) -> ServoCommand | None:
+        """The Cartesian law's command while the reference is off the surface, else None
+        (and on engaging: λ(t) restarts at its first row, the force integral at zero)."""
+        d_ref = self.surface.distance(self.model.fk(ref.q)[:3, 3])
+        if d_ref > ENGAGE:
+            self.engaged = False
+            self.lam = 0.0
+            self.tau_normal = self._zeros
+            cmd = self.free.update(ref, fb)
+            self.tau_motion = cmd.torque
+            return cmd
+        if not self.engaged:
+            self.engaged = True
+            self.clock.k = 0
+            self.integral = 0.0
+        return None
         self.tau_normal = np.zeros(self.dof)  # this cycle's λ∇F part, N·m
         self.tau_motion = np.zeros(self.dof)  # this cycle's motion part, N·m
 
@@ -95,9 +141,23 @@ class _HybridBase(ServoLaw):
         the integral of λ − f_n,measured when a force sensor is attached (it takes up what the
         model's errors and the joints' friction hold back; without a sensor, open-loop λ)."""
         self.lam = lam = self.clock.tick()
-        if self.sensor is not None and self.spec.force_ki > 0.0:
-            self.integral += (lam - float(self.sensor.normal_force)) * self.dt
+        if self.sensor is not None and self.sensor.normal_force > 0.0:
+            # in contact (out of contact there is nothing to track and the integral would
+            # only wind up before the touch-down)
+            err = lam - float(self.sensor.normal_force)
+            self.cycles += 1
+            if self.cycles > 50:  # past the first contact transient
+                self.sq_sum += err * err
+                self.max_force_error = max(self.max_force_error, abs(err))
+            if self.spec.force_ki > 0.0:
+                self.integral += err * self.dt
         return lam + self.spec.force_ki * self.integral
+
+    @property
+    def report(self) -> _HybridReport:
+        """Force tracking so far (sensor attached, in contact), after the first 50 cycles."""
+        k = max(self.cycles - 50, 0)
+        return _HybridReport(k, self.max_force_error, math.sqrt(self.sq_sum / k) if k else 0.0)
 
     def _rigid(self, fb: JointFeedback, qdd: np.ndarray) -> np.ndarray:
         return self.model.rnea(fb.q, fb.qd, qdd) + self._armature * qdd
@@ -148,6 +208,9 @@ class ConstrainedCurveLaw(_HybridBase):
         return phi, phid, phidd
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        free = self._free_motion(ref, fb)
+        if free is not None:
+            return free
         m = self.model
         j_d = m.jacobian(ref.q)
         phi_d, phid_d, phidd_d = self.phase(m.fk(ref.q)[:3, 3], (j_d @ ref.qd)[:3],
@@ -164,10 +227,15 @@ class ConstrainedCurveLaw(_HybridBase):
         h1 = np.linalg.solve(jp, c1[:2])  # J_h
         h2 = np.linalg.solve(jp, c2[:2] - m.jdot_qd(fb.q, h1)[:2])  # h''
         qdd = h1 * tau_prime + h2 * phid * phid
+        # The seed leaves the normal motion to the constraint; on a compliant surface a damping
+        # of the normal speed keeps the touch-down from bouncing (zero while sliding on it).
+        n = self.surface.normal_at(p)
+        v_n = float((jac[:3] @ fb.qd) @ n)
+        qdd = qdd + np.linalg.solve(jp, -self.spec.force_kv * v_n * n[:2])
         tau_phi = self._rigid(fb, qdd)
         # friction at the joint velocity of the reference motion along the curve
         tau_phi = tau_phi + m.friction(h1 * (phid_d + (self.kp / self.kv) * (phi_d - phi)))
-        tau_n = -self._push() * (jac[:3].T @ self.surface.normal_at(p))  # λ ∇F
+        tau_n = -self._push() * (jac[:3].T @ n)  # λ ∇F
         self.tau_normal, self.tau_motion = tau_n, tau_phi
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau_phi + tau_n)
 
@@ -184,6 +252,9 @@ class HybridForceMotionLaw(_HybridBase):
         self.tangent_error = 0.0  # |P e_p|, m, last cycle
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        free = self._free_motion(ref, fb)
+        if free is not None:
+            return free
         m, spec = self.model, self.spec
         j_d = m.jacobian(ref.q)
         xd_dot = j_d @ ref.qd

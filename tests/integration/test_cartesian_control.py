@@ -4,8 +4,7 @@ CAN FD at 1 kHz → emulated CiA 402 drives → plant), on a planned MOVE LINEAR
 * with an exact model the Cartesian error obeys ë + K_v ė + K_p e = 0: from an initial offset it
   follows e0 (1 + ω t) e^{−ω t} (K_p = ω², K_v = 2ω) while the arm moves along the line;
 * its Cartesian error is of the order of computed torque's on the same move (table printed);
-* Khatib's repulsion keeps a positive clearance to a sphere that the straight line runs into,
-  every cycle, and the arm still reaches the target; without the obstacle the path is straight;
+* (Khatib's repulsion around an obstacle: tests/integration/test_task_programs.py, transfer);
 * with 20 % mass error in the controller's model the error stays bounded.
 """
 
@@ -13,12 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from vrc.controller.cell import parse_cell
 from vrc.controller.model import load_robot
 from vrc.controller.servo import ControlLaw
 from vrc.controller.servo.cartesian import pose_error
 from vrc.controller.servo.reference import PlannedReference
-from vrc.controller.servo.repulsion import ObstacleRepulsion
 from vrc.controller.sim import ServoSim
 from vrc.planner import Interpolation, JointState, Move, plan_move
 
@@ -104,37 +101,6 @@ def test_cartesian_law_tracks_the_line_like_computed_torque(table):
     # Both model-based laws with the same bandwidth: sub-millimetre, and within a factor 3.
     assert cart["max_mm"] < 0.5 and cart["max_mrad"] < 2.0
     assert cart["max_mm"] < 3 * ct["max_mm"] + 0.01
-
-
-def _sphere_cell(t0, t1, offset_mm):
-    c = 0.5 * (t0[:3, 3] + t1[:3, 3]) * 1e3 + [offset_mm, 0.0, 0.0]
-    return parse_cell(f'[[obstacle]]\nname="ball"\nkind="sphere"\n'
-                      f'center=[{c[0]}, {c[1]}, {c[2]}]\nradius=40.0\n')
-
-
-def test_obstacle_is_avoided_with_positive_clearance_and_the_path_is_straight_without(puma, line):
-    reference, t0, t1 = line
-    cell = _sphere_cell(t0, t1, 30.0)
-    spec = puma.cartesian
-    probe = ObstacleRepulsion(puma, cell.obstacles, 0, 2, 0.1, spec.link_radius)
-    u = SHIFT / np.linalg.norm(SHIFT)
-    results = {}
-    for label, c in (("with", cell), ("without", cell.without_obstacles())):
-        run, law = _run(puma, ControlLaw.CARTESIAN, reference, cell=c)
-        assert run.faults == ()
-        clearance = np.array([probe.clearance(q).distance for q in run.q])
-        tip = np.array([puma.fk(q)[:3, 3] for q in run.q]) - t0[:3, 3]
-        off_line = np.linalg.norm(tip - np.outer(tip @ u, u), axis=1)
-        results[label] = (clearance, off_line, tip[-1], law.report)
-    clearance, off_line, end, report = results["with"]
-    assert clearance.min() > 0.0  # every cycle
-    assert report.min_clearance == pytest.approx(clearance.min(), abs=2e-3)
-    assert off_line.max() > 0.03  # it went around
-    np.testing.assert_allclose(end, SHIFT, atol=1e-3)  # and reached the target
-    clearance, off_line, end, _ = results["without"]
-    assert clearance.min() < 0.0  # the straight line runs through the ball
-    assert off_line.max() < 1e-4
-    np.testing.assert_allclose(end, SHIFT, atol=1e-4)
 
 
 def test_twenty_percent_mass_error_stays_bounded(puma, line, table):
