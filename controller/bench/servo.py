@@ -47,6 +47,56 @@ def run(quick: bool = False) -> BenchReport:
                              "us"))
         rows.append(BenchRow(f"{law.value} controller cycle p99", float(np.percentile(c_us, 99)),
                              "us"))
+    rows += _task_laws(robot, repeats, quick)
     notes = ("lock-step, full PDO exchange, 6 drives + plant at 4 kHz; real-time factor = "
              "simulated s / wall s (median of runs); controller cycle = decode + law + encode")
     return BenchReport("servo", tuple(rows), notes)
+
+
+def _task_laws(robot: object, repeats: int, quick: bool) -> list[BenchRow]:
+    """Seed 000's laws on their reference scenarios (controller.task_scenarios): the Cartesian
+    law on the planned MOVE LINEAR, the hybrid law on the grinding pass (contact in the plant)."""
+    from vrc.controller import task_scenarios as ts
+    from vrc.controller.contact import PenaltyContact
+    from vrc.controller.servo import ControlLaw
+    from vrc.controller.sim import ServoSim
+
+    line, _, _ = ts.line_reference(robot)
+    grind, cell, _ = ts.grinding_case(robot)
+    if quick:  # the first 0.2 s of each (smoke test)
+        line, grind = _Head(line, 0.2), _Head(grind, 0.2)
+    cases = (("cartesian", ControlLaw.CARTESIAN, line, None),
+             ("hybrid", ControlLaw.HYBRID, grind, cell))
+    rows = []
+    for name, law, reference, c in cases:
+        factors, compute = [], []
+        for _ in range(repeats):
+            world = PenaltyContact(robot, c.contact_surface) if c is not None else None
+            sim = ServoSim(robot, law, cell=c, world=world)
+            try:
+                result = sim.run(reference, extra_s=0.0 if quick else 0.2)
+            finally:
+                sim.close()
+            factors.append(result.realtime_factor)
+            compute.append(result.compute_s)
+        c_us = np.concatenate(compute) * 1e6
+        rows.append(BenchRow(f"{name} real-time factor (1 ms FD)", float(np.median(factors)),
+                             "x", None, Better.HIGHER))
+        rows.append(BenchRow(f"{name} controller cycle p50", float(np.percentile(c_us, 50)),
+                             "us"))
+        rows.append(BenchRow(f"{name} controller cycle p99", float(np.percentile(c_us, 99)),
+                             "us"))
+    return rows
+
+
+class _Head:
+    """The first ``duration`` s of a reference."""
+
+    def __init__(self, reference: object, duration: float) -> None:
+        self.reference, self.duration = reference, duration
+
+    def sample(self, t: float):
+        return self.reference.sample(t)
+
+    def sample_many(self, t):
+        return self.reference.sample_many(t)

@@ -27,6 +27,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fraction of the velocity/acceleration limits (default 0.7)")
     parser.add_argument("--mass-error", type=float, default=0.2,
                         help="extra computed-torque row with this model mass error (0: none)")
+    parser.add_argument("--law", choices=["cartesian", "hybrid"],
+                        help="seed 000's task-space laws instead: cartesian (puma560 MOVE LINEAR"
+                             " against computed torque) or hybrid (the seed's 2R on a circle, a "
+                             "puma560 grinding pass)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -34,6 +38,8 @@ def execute(args: argparse.Namespace) -> int:
     from vrc.controller.model import load_robot
     from vrc.controller.sim import ServoSim, reference_scenario
 
+    if args.law is not None:
+        return _task_law(args)
     if not 0.0 < args.fraction <= 1.0:
         raise UsageError(f"--fraction must be in (0, 1], got {args.fraction}")
     if not -0.9 < args.mass_error < 10.0:
@@ -91,3 +97,34 @@ def _table(robot: object, fraction: float, duration: float, rows: list[dict]) ->
         for fault in row["faults"]:
             lines.append(f"    fault: {fault}")
     return "\n".join(lines)
+
+
+def _task_law(args: argparse.Namespace) -> int:
+    """`vrc servo --law cartesian|hybrid`: the seed-000 scenarios of controller.task_scenarios."""
+    from vrc.controller import task_scenarios as ts
+    from vrc.controller.model import load_robot
+
+    if not -0.9 < args.mass_error < 10.0:
+        raise UsageError(f"--mass-error must be in (-0.9, 10), got {args.mass_error}")
+    puma = load_robot("puma560")
+    if args.law == "cartesian":
+        rows = ts.cartesian_rows(puma, args.mass_error)
+        head = (f"puma560: MOVE LINEAR of 365 mm at 0.6 m/s, 1 ms CAN FD; Cartesian error "
+                f"|p_d - p| and |log(R_d R^T)|\n{'law':<34}{'max mm':>9}{'rms mm':>9}"
+                f"{'max mrad':>10}{'rms mrad':>10}{'damped':>8}")
+        lines = [f"{r['law']:<34}{r['max_mm']:9.4f}{r['rms_mm']:9.4f}{r['max_mrad']:10.4f}"
+                 f"{r['rms_mrad']:10.4f}{r['damped_cycles']:8d}" for r in rows]
+    else:
+        rows = ts.hybrid_rows(load_robot("planar2r"), puma, args.mass_error)
+        head = (f"hybrid: normal force error f_n - lambda, constraint error (penetration), "
+                f"path error along the surface, work of the normal part\n{'case':<34}"
+                f"{'f max N':>9}{'f rms N':>9}{'d max mm':>10}{'path mm':>9}{'W_n J':>9}")
+        lines = [f"{r['case']:<34}{r['force_max_n']:9.3f}{r['force_rms_n']:9.3f}"
+                 f"{r['constraint_max_mm']:10.4f}{r['path_max_mm']:9.4f}"
+                 f"{r['normal_work_j']:9.4f}" for r in rows]
+    faults = [f for r in rows for f in r["faults"]]
+    if args.json:
+        print(json.dumps({"law": args.law, "rows": rows}, indent=2, default=float))
+    else:
+        print("\n".join([head, *lines, *(f"    fault: {f}" for f in faults)]))
+    return 3 if faults else 0

@@ -276,8 +276,8 @@ class HybridForceMotionLaw(_HybridBase):
         # sliding friction μ λ fed forward along the desired tangential velocity
         vt = proj @ xd_dot[:3]
         slide = vt / math.sqrt(float(vt @ vt) + 1e-6)
-        force = -push * n + self.surface.friction * lam * slide
-        tau_n = jac[:3].T @ force
+        tau_n = jac[:3].T @ (-push * n)
+        tau_motion = tau_motion + jac[:3].T @ (self.surface.friction * lam * slide)
         self.tau_normal, self.tau_motion = tau_n, tau_motion
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau_motion + tau_n)
 
