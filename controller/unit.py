@@ -226,6 +226,11 @@ class ControlUnit:
         self.qd = np.zeros(n)
         self.tau = np.zeros(n)
         self.plant = self.robot
+        if getattr(self.robot, "kinematic_class", "") == "fivebar":
+            from vrc.controller.model.fivebar import FiveBarPlant
+
+            # the closed chain: the plant integrates the passive joints alongside (4 kHz)
+            self.plant = FiveBarPlant(self.robot, q0, 1.0 / 4000.0)
         self._time_base = 0.0
         self.servo = self._make_servo()
         self.cycle_s = float(self.servo.profile.cycle_s)

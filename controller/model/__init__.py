@@ -46,5 +46,27 @@ def load_spec(name_or_path: str | Path) -> RobotSpec:
 
 def load_robot(name_or_path: str | Path) -> Robot:
     """A :class:`Robot` from a built-in name (``puma560``, ``planar2r``, ``industrial6``) or a
-    path to a robot description file; raises :class:`RobotFileError` naming file, field, value."""
+    path to a robot description file; raises :class:`RobotFileError` naming file, field, value.
+    A file whose ``[robot] kind`` is ``"fivebar"`` gives a :class:`~.fivebar.FiveBar`."""
+    path = _path_of(name_or_path)
+    if path is not None:
+        import tomllib
+
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            data = None  # load_spec reports it
+        if isinstance(data, dict) and isinstance(data.get("robot"), dict) \
+                and data["robot"].get("kind") == "fivebar":
+            from vrc.controller.model.fivebar import load_fivebar
+
+            return load_fivebar(path, data)
     return Robot(load_spec(name_or_path))
+
+
+def _path_of(name_or_path: str | Path) -> Path | None:
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix != ".toml" and "/" not in text and "\\" not in text:
+        path = BUILTIN_DIR / f"{text}.toml"
+    return path if path.is_file() else None

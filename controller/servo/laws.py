@@ -31,6 +31,7 @@ class ControlLaw(StrEnum):
     COMPUTED_TORQUE = "computed-torque"
     CARTESIAN = "cartesian"  # seed 000: operational-space law (controller/servo/cartesian.py)
     HYBRID = "hybrid"  # seed 000: constrained motion with a normal force (servo/hybrid.py)
+    PARALLEL = "parallel"  # seed 000: partitioned law of a closed chain (servo/parallel.py)
 
     @property
     def is_joint_space(self) -> bool:

@@ -9,6 +9,12 @@ from vrc.controller.servo.laws import ControlLaw, ServoLaw
 def make_task_law(law: ControlLaw, model: object, cell: object | None) -> ServoLaw:
     """The ``law`` (CARTESIAN or HYBRID) on ``model`` (a Robot with ``cartesian`` gains) with
     the obstacles and contact of ``cell`` (None: an empty cell)."""
+    if law is ControlLaw.PARALLEL:
+        if getattr(model, "kinematic_class", "") != "fivebar":
+            raise ServoError("the parallel law needs a closed-chain robot (--robot fivebar)")
+        from vrc.controller.servo.parallel import ParallelLaw
+
+        return ParallelLaw(model)
     spec = getattr(model, "cartesian", None)
     if spec is None:
         raise ServoError(f"the {law.value} law needs a robot model with Cartesian gains")

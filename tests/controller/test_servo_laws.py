@@ -195,7 +195,8 @@ def test_decentralized_streams_the_reference_position_only():
 
 def test_law_names_and_setpoint_kinds():
     assert {law.value for law in ControlLaw} == {
-        "decentralized", "feedforward", "pd-gravity", "computed-torque", "cartesian", "hybrid"}
+        "decentralized", "feedforward", "pd-gravity", "computed-torque", "cartesian", "hybrid",
+        "parallel"}
     assert [law for law in ControlLaw if law.is_joint_space] == list(JOINT_LAWS)
     assert ControlLaw.parse("pd-gravity").setpoint is SetpointKind.TORQUE
     assert ControlLaw.DECENTRALIZED.setpoint is SetpointKind.POSITION
