@@ -638,6 +638,9 @@ class ControlUnit:
             parts.append(report.describe())
         if self.cell_monitor is not None:
             parts.append(self.cell_monitor.describe())
+        drift = getattr(self.plant, "max_drift", None)
+        if drift is not None:
+            parts.append(f"plant: loop-closure drift max {drift * 1e6:.2f} um")
         return "; ".join(p for p in parts if p)
 
 

@@ -123,6 +123,8 @@ class FiveBar:
         self.path = source
         self.model = self._build()
         self.data = self.model.createData()
+        self._zero4 = np.zeros(4)
+        self._lower = np.tril_indices(4, -1)
         self._p1 = self.model.getFrameId("P1")
         self._p2 = self.model.getFrameId("P2")
         try:
@@ -246,9 +248,12 @@ class FiveBar:
 
     def singularity(self, q: np.ndarray) -> tuple[float, float]:
         """(det J_θ, det K*), m²: type 1 (serial) and type 2 (parallel) measures at q (4,)."""
-        b1, b2 = self.knees(q[list(ACTUATED)])
         self._kin(q)
-        p = self.data.oMf[self._p1].translation[:2]
+        return self._singularity_at(q[list(ACTUATED)], self.data.oMf[self._p1].translation[:2])
+
+    def _singularity_at(self, theta: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+        """The two measures for actuated angles θ (2,) and end-effector P (2,) m."""
+        b1, b2 = self.knees(theta)
         cross = lambda u, v: float(u[0] * v[1] - u[1] * v[0])  # noqa: E731
         a1, a2 = np.array([-self.d / 2, 0.0]), np.array([self.d / 2, 0.0])
         # type 1: each leg's proximal and distal links aligned (product of the two legs' sines)
@@ -321,7 +326,7 @@ class FiveBar:
             inward = f"K{i + 1}" in flags
             sign = 1.0 if outward != inward else -1.0
             theta[i] = base + sign * gamma
-        type1, type2 = self.singularity(self.full(theta))
+        type1, type2 = self._singularity_at(theta, target)
         if abs(type1) < SINGULAR_DET:
             raise UnreachableError(f"five-bar: {where} is a serial (type 1) singularity: a leg "
                                    f"is stretched or folded (det {type1:.2e})")
@@ -342,15 +347,34 @@ class FiveBar:
         return self.d / 2 + self.l1 + self.l2
 
     # -- dynamics ------------------------------------------------------------------------------
+    def loop_terms(self, q: np.ndarray, qd: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(η (2,), Ψ (2, 4), Ψ̇ q̇ (2,)) from one pass of Pinocchio's kinematics."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, qd, self._zero4)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        w = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        eta = (data.oMf[self._p1].translation - data.oMf[self._p2].translation)[:2]
+        ps = (pin.getFrameJacobian(model, data, self._p1, w)
+              - pin.getFrameJacobian(model, data, self._p2, w))[:2]
+        drift = (pin.getFrameClassicalAcceleration(model, data, self._p1, w).linear
+                 - pin.getFrameClassicalAcceleration(model, data, self._p2, w).linear)[:2]
+        return eta, ps, drift
+
     def full_mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) (4, 4) of the open tree, rotor inertia on the actuated diagonal."""
         m = pin.crba(self.model, self.data, q)
-        return np.triu(m) + np.triu(m, 1).T
+        m[self._lower] = m.T[self._lower]  # CRBA fills the upper triangle
+        return m
 
     def full_bias(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """b(q, q̇) = C q̇ + g (4,) of the open tree, with the motors' friction (actuated)."""
-        b = pin.rnea(self.model, self.data, q, qd, np.zeros(4))
-        b[list(ACTUATED)] += self.friction(qd[list(ACTUATED)])
+        b = pin.rnea(self.model, self.data, q, qd, self._zero4).copy()
+        v1, v2 = qd[0], qd[2]
+        eps = COULOMB_SMOOTHING
+        b[0] += self._visc[0] * v1 + self._coul[0] * math.tanh(v1 / eps)
+        b[2] += self._visc[1] * v2 + self._coul[1] * math.tanh(v2 / eps)
         return b
 
     def constrained_acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
@@ -358,17 +382,20 @@ class FiveBar:
         """q̈ (4,) of the closed chain under actuated torques τ (2,): the seed's
         M q̈ = f − Ψᵀ (Ψ M⁻¹ Ψᵀ)⁻¹ (Ψ M⁻¹ f + Ψ̇ q̇ + 2α Ψ q̇ + β² η), f = S τ − b — with
         Baumgarte's terms α, β (1/s) pulling a drifted η back to zero (α = β = 0: the seed's)."""
-        m = self.full_mass_matrix(q)
+        minv = pin.computeMinverse(self.model, self.data, q)  # ABA-based, no LAPACK call
+        minv[self._lower] = minv.T[self._lower]
         f = -self.full_bias(q, qd)
-        f[list(ACTUATED)] += tau
-        ps = self.psi(q)
-        rhs = self.psi_dot_qd(q, qd)
+        f[0] += tau[0]
+        f[2] += tau[1]
+        eta, ps, rhs = self.loop_terms(q, qd)
         if alpha or beta:
-            rhs = rhs + 2 * alpha * (ps @ qd) + beta**2 * self.constraint(q)
-        minv_f = np.linalg.solve(m, f)
-        minv_pt = np.linalg.solve(m, ps.T)
-        lam = np.linalg.solve(ps @ minv_pt, ps @ minv_f + rhs)
-        return minv_f - minv_pt @ lam
+            rhs = rhs + 2 * alpha * (ps @ qd) + beta**2 * eta
+        a = ps @ minv  # (2, 4)
+        g = a @ ps.T  # Ψ M⁻¹ Ψᵀ (2, 2), inverted in closed form
+        det = g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0]
+        r = a @ f + rhs
+        lam = np.array([g[1, 1] * r[0] - g[0, 1] * r[1], g[0, 0] * r[1] - g[1, 0] * r[0]]) / det
+        return minv @ (f - ps.T @ lam)
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """Motor friction (…, 2) N·m at actuated speeds θ̇ (…, 2): viscous + smoothed Coulomb."""

@@ -16,6 +16,8 @@ joints and their rates are **estimated** from the measured actuated ones by dire
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from vrc.controller.servo.laws import (
     ControlLaw,
@@ -61,6 +63,14 @@ class ParallelLaw(ServoLaw):
         self.kv = _gain(model.gains.ct_kd if kv is None else kv, 2, "kv")
         self.q_est = np.zeros(4)  # the last estimate of the full joint vector (θ1, φ1, θ2, φ2)
         self.qd_est = np.zeros(4)
+        self.cycles = 0
+        self.min_type1 = np.inf  # smallest |det| of each singularity measure seen (m²)
+        self.min_type2 = np.inf
+
+    @property
+    def report(self) -> ParallelReport:
+        """Counters of the run so far."""
+        return ParallelReport(self.cycles, self.min_type1, self.min_type2)
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
         from vrc.controller.model.fivebar import ACTUATED, PASSIVE
@@ -75,4 +85,22 @@ class ParallelLaw(ServoLaw):
         # passive part from the loop closure: K τ'_θ + K* τ'_φ = −Ψ̇ q̇
         tp[pas] = -np.linalg.solve(ps[:, pas], ps[:, act] @ tp[act] + m.psi_dot_qd(q, qd))
         tau = np.linalg.pinv(a) @ (mass @ tp + b)
+        t1, t2 = m.singularity(q)
+        self.cycles += 1
+        self.min_type1 = min(self.min_type1, abs(t1))
+        self.min_type2 = min(self.min_type2, abs(t2))
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
+
+
+@dataclass(frozen=True)
+class ParallelReport:
+    """``cycles`` run, the smallest |type 1| and |type 2| singularity measures seen (m²)."""
+
+    cycles: int
+    min_type1: float
+    min_type2: float
+
+    def describe(self) -> str:
+        return (f"parallel: passive joints estimated by direct kinematics in {self.cycles} "
+                f"cycles; closest to a singularity: type 1 |det| {self.min_type1:.4f}, type 2 "
+                f"|det K*| {self.min_type2:.4f} m^2")
