@@ -186,7 +186,8 @@ class FiveBar:
         chord = b2 - b1
         c = float(np.linalg.norm(chord))
         if c > 2 * self.l2 + 1e-12 or c < 1e-12:
-            raise UnreachableError(f"five-bar: knees {c * 1e3:.1f} mm apart, the distal links "
+            raise UnreachableError(f"five-bar: at or beyond a parallel (type 2) singularity: "
+                                   f"knees {c * 1e3:.1f} mm apart, the distal links "
                                    f"({self.l2 * 1e3:.0f} mm) cannot close the loop")
         h = math.sqrt(max(self.l2**2 - (c / 2) ** 2, 0.0))
         left = np.array([-chord[1], chord[0]]) / c
