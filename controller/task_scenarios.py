@@ -180,3 +180,43 @@ def hybrid_rows(arm2: object, puma: object, mass_error: float = 0.2) -> list[dic
         "faults": [f.describe() for f in run.faults], "realtime_factor": run.realtime_factor,
     })
     return rows
+
+
+def fivebar_reference(robot: object):
+    """Both actuated joints out by ±0.25 rad and back (cycloidal, 0.4 s strokes) from home."""
+    from vrc.controller.servo import CycloidTrajectory
+
+    return CycloidTrajectory(robot.home, np.array([0.25, -0.25]), np.array([0.4, 0.4]),
+                             dwell=0.05)
+
+
+def parallel_rows(robot: object, mass_error: float = 0.2) -> list[dict]:
+    """The partitioned law on the five-bar: joint tracking, the passive joints' estimate against
+    the plant's (back-dated by the encoders' 0.25 ms sample age) and the plant's loop drift,
+    with the exact model and with masses × (1 + ``mass_error``)."""
+    from vrc.controller.model.fivebar import PASSIVE, FiveBarPlant
+
+    reference = fivebar_reference(robot)
+    cases = [("parallel", None)]
+    if mass_error:
+        cases.append((f"parallel, model mass x{1 + mass_error:g}",
+                      robot.perturbed(1.0 + mass_error)))
+    rows = []
+    for label, model in cases:
+        plant = FiveBarPlant(robot, robot.home, 1.0 / 4000.0)
+        sim = ServoSim(robot, ControlLaw.PARALLEL, plant=plant, model=model)
+        sim.probes = {"q": lambda p=plant: p.q.copy(), "qd": lambda p=plant: p.qd.copy()}
+        try:
+            run = sim.run(reference, extra_s=0.1)
+        finally:
+            sim.close()
+        back = run.extra["q"] - 0.25e-3 * run.extra["qd"]
+        est = np.array([robot.full(th) for th in run.q])
+        st = run.stats
+        rows.append({
+            "law": label, "rms_mrad": (1e3 * st.rms).tolist(), "max_mrad": (1e3 * st.max).tolist(),
+            "passive_est_err_mrad": 1e3 * float(np.abs(est - back)[:, list(PASSIVE)].max()),
+            "drift_um": 1e6 * plant.max_drift, "faults": [f.describe() for f in run.faults],
+            "realtime_factor": run.realtime_factor,
+        })
+    return rows

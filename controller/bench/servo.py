@@ -58,6 +58,8 @@ def _task_laws(robot: object, repeats: int, quick: bool) -> list[BenchRow]:
     law on the planned MOVE LINEAR, the hybrid law on the grinding pass (contact in the plant)."""
     from vrc.controller import task_scenarios as ts
     from vrc.controller.contact import PenaltyContact
+    from vrc.controller.model import load_robot
+    from vrc.controller.model.fivebar import FiveBarPlant
     from vrc.controller.servo import ControlLaw
     from vrc.controller.sim import ServoSim
 
@@ -65,14 +67,23 @@ def _task_laws(robot: object, repeats: int, quick: bool) -> list[BenchRow]:
     grind, cell, _ = ts.grinding_case(robot)
     if quick:  # the first 0.2 s of each (smoke test)
         line, grind = _Head(line, 0.2), _Head(grind, 0.2)
+    fivebar = load_robot("fivebar")
+    five = ts.fivebar_reference(fivebar)
+    if quick:
+        five = _Head(five, 0.2)
     cases = (("cartesian", ControlLaw.CARTESIAN, line, None),
-             ("hybrid", ControlLaw.HYBRID, grind, cell))
+             ("hybrid", ControlLaw.HYBRID, grind, cell),
+             ("parallel", ControlLaw.PARALLEL, five, None))
     rows = []
     for name, law, reference, c in cases:
         factors, compute = [], []
         for _ in range(repeats):
             world = PenaltyContact(robot, c.contact_surface) if c is not None else None
-            sim = ServoSim(robot, law, cell=c, world=world)
+            if law is ControlLaw.PARALLEL:
+                plant = FiveBarPlant(fivebar, fivebar.home, 1.0 / 4000.0)
+                sim = ServoSim(fivebar, law, plant=plant)
+            else:
+                sim = ServoSim(robot, law, cell=c, world=world)
             try:
                 result = sim.run(reference, extra_s=0.0 if quick else 0.2)
             finally:
@@ -80,7 +91,9 @@ def _task_laws(robot: object, repeats: int, quick: bool) -> list[BenchRow]:
             factors.append(result.realtime_factor)
             compute.append(result.compute_s)
         c_us = np.concatenate(compute) * 1e6
-        rows.append(BenchRow(f"{name} real-time factor (1 ms FD)", float(np.median(factors)),
+        what = "five-bar" if law is ControlLaw.PARALLEL else "puma560"
+        rows.append(BenchRow(f"{name} real-time factor (1 ms FD, {what})",
+                             float(np.median(factors)),
                              "x", None, Better.HIGHER))
         rows.append(BenchRow(f"{name} controller cycle p50", float(np.percentile(c_us, 50)),
                              "us"))

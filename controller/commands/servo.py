@@ -27,10 +27,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fraction of the velocity/acceleration limits (default 0.7)")
     parser.add_argument("--mass-error", type=float, default=0.2,
                         help="extra computed-torque row with this model mass error (0: none)")
-    parser.add_argument("--law", choices=["cartesian", "hybrid"],
+    parser.add_argument("--law", choices=["cartesian", "hybrid", "parallel"],
                         help="seed 000's task-space laws instead: cartesian (puma560 MOVE LINEAR"
                              " against computed torque) or hybrid (the seed's 2R on a circle, a "
-                             "puma560 grinding pass)")
+                             "puma560 grinding pass) or parallel (the five-bar)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -114,6 +114,15 @@ def _task_law(args: argparse.Namespace) -> int:
                 f"{'max mrad':>10}{'rms mrad':>10}{'damped':>8}")
         lines = [f"{r['law']:<34}{r['max_mm']:9.4f}{r['rms_mm']:9.4f}{r['max_mrad']:10.4f}"
                  f"{r['rms_mrad']:10.4f}{r['damped_cycles']:8d}" for r in rows]
+    elif args.law == "parallel":
+        rows = ts.parallel_rows(load_robot("fivebar"), args.mass_error)
+        head = (f"fivebar: both actuated joints out and back by 0.25 rad (0.4 s strokes), 1 ms "
+                f"CAN FD; joint error in mrad, passive joints estimated by direct kinematics vs "
+                f"the plant's\n{'law':<30}{'J1 rms':>8}{'J2 rms':>8}{'J1 max':>8}{'J2 max':>8}"
+                f"{'est mrad':>10}{'drift um':>10}")
+        lines = [f"{r['law']:<30}{r['rms_mrad'][0]:8.4f}{r['rms_mrad'][1]:8.4f}"
+                 f"{r['max_mrad'][0]:8.4f}{r['max_mrad'][1]:8.4f}"
+                 f"{r['passive_est_err_mrad']:10.4f}{r['drift_um']:10.3f}" for r in rows]
     else:
         rows = ts.hybrid_rows(load_robot("planar2r"), puma, args.mass_error)
         head = (f"hybrid: normal force error f_n - lambda, constraint error (penetration), "

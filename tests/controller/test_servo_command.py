@@ -41,13 +41,13 @@ def test_bench_servo_quick_reports_every_law(capsys):
     assert main(["bench", "servo", "--quick", "--json"]) == 0
     results = json.loads(capsys.readouterr().out)["servo"]["results"]
     factors = {k: v for k, v in results.items() if "real-time factor" in k}
-    assert len(factors) == 6 and all(v["value"] > 0 for v in factors.values())
-    assert {k.split()[0] for k in factors} >= {"cartesian", "hybrid"}
+    assert len(factors) == 7 and all(v["value"] > 0 for v in factors.values())
+    assert {k.split()[0] for k in factors} >= {"cartesian", "hybrid", "parallel"}
     ct = next(v for k, v in factors.items() if k.startswith("computed-torque"))
     assert ct["target"] == 20.0 and ct["better"] == str(Better.HIGHER)
     p50 = [v["value"] for k, v in results.items() if k.endswith("p50")]
     p99 = [v["value"] for k, v in results.items() if k.endswith("p99")]
-    assert len(p50) == 6 and all(0 < a <= b for a, b in zip(p50, p99, strict=True))
+    assert len(p50) == 7 and all(0 < a <= b for a, b in zip(p50, p99, strict=True))
 
 
 def test_vrc_servo_law_cartesian_table(capsys):
