@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.vrc-installed
 
-.PHONY: demo test test-vcan lint bench clean
+.PHONY: demo test test-bare test-vcan lint bench clean
 
 $(PY):
 	python3 -m venv $(VENV)
@@ -20,6 +20,11 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/pytest -q -n 2 -m "not vcan"
 	$(VENV)/bin/ruff check .
+
+# The same suite as a bare machine runs it: the Debian programs and kernel of the extra suites
+# hidden in a private mount namespace (.ci/bare-host; needs root).
+test-bare: $(STAMP)
+	.ci/bare-host $(MAKE) --no-print-directory test
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
