@@ -22,7 +22,12 @@ PERIOD = 0.004
 MODES = ("CYCLIC SYNCHRONOUS POSITION", "CYCLIC SYNCHRONOUS VELOCITY", "CYCLIC SYNCHRONOUS TORQUE")
 
 
-def wait_until(predicate, timeout=3.0):
+# Upper bounds only (a passing run never waits them out): a 2-core machine running the suite on
+# both cores, and more, has been seen to answer an SDO after more than 2 s.
+TIMEOUT_S = 10.0
+
+
+def wait_until(predicate, timeout=TIMEOUT_S):
     """Poll a condition of the threaded system (wall clock; this test is the only place)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -48,11 +53,11 @@ def cell():
     nodes = []
     for n in range(1, 7):
         node = BaseNode402(n, str(EDS_PATH))
-        node.TIMEOUT_SWITCH_OP_MODE = 3.0
-        node.TIMEOUT_SWITCH_STATE_FINAL = 10.0
-        node.TIMEOUT_SWITCH_STATE_SINGLE = 3.0
-        node.TIMEOUT_CHECK_TPDO = 1.0
-        node.sdo.RESPONSE_TIMEOUT = 2.0
+        node.TIMEOUT_SWITCH_OP_MODE = TIMEOUT_S
+        node.TIMEOUT_SWITCH_STATE_FINAL = 3 * TIMEOUT_S
+        node.TIMEOUT_SWITCH_STATE_SINGLE = TIMEOUT_S
+        node.TIMEOUT_CHECK_TPDO = TIMEOUT_S / 2
+        node.sdo.RESPONSE_TIMEOUT = TIMEOUT_S
         net.add_node(node)
         nodes.append(node)
     try:
@@ -125,7 +130,7 @@ def test_base_node_402_full_cycle(cell):
     victim.sdo["Following error time out"].raw = 0
     big_step = round(0.1 * system.params[1].counts_per_rad)
     victim.rpdo[1]["Target position"].raw = targets[1] + big_step
-    victim.emcy.wait(0x8611, timeout=3.0)
+    victim.emcy.wait(0x8611, timeout=TIMEOUT_S)
     assert victim.emcy.active and victim.emcy.active[-1].code == 0x8611
     assert wait_until(lambda: victim.state == "FAULT")
     assert victim.sdo["Error code"].raw == 0x8611
