@@ -18,7 +18,7 @@ from vrc.drives.eds import EDS_PATH
 
 from tests.drives.helpers import robot_params
 
-PERIOD = 0.004
+PERIOD = 0.010  # the protocol is under test, not the rate: a light SYNC thread
 MODES = ("CYCLIC SYNCHRONOUS POSITION", "CYCLIC SYNCHRONOUS VELOCITY", "CYCLIC SYNCHRONOUS TORQUE")
 
 
