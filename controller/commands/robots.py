@@ -18,7 +18,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def execute(args: argparse.Namespace) -> int:
     rows = []
-    for name in args.files or builtin_names():
+    for name in args.files or builtin_names(closed_chains=True):
         robot = load_robot(name)
         spec = robot.spec
         rows.append({

@@ -19,9 +19,25 @@ BUILTIN_DIR = Path(__file__).resolve().parent.parent / "robots"
 DEFAULT_ROBOT = "puma560"
 
 
-def builtin_names() -> list[str]:
-    """Names of the built-in robots (files in ``controller/robots``)."""
-    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+def builtin_names(closed_chains: bool = False) -> list[str]:
+    """Names of the built-in serial robots (files in ``controller/robots``); with
+    ``closed_chains`` also the parallel ones (``kind = "fivebar"``)."""
+    names = []
+    for p in sorted(BUILTIN_DIR.glob("*.toml")):
+        if closed_chains or not _is_closed_chain(p):
+            names.append(p.stem)
+    return names
+
+
+def _is_closed_chain(path: Path) -> bool:
+    import tomllib
+
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    robot = data.get("robot")
+    return isinstance(robot, dict) and robot.get("kind") == "fivebar"
 
 
 @lru_cache(maxsize=32)
@@ -37,7 +53,8 @@ def load_spec(name_or_path: str | Path) -> RobotSpec:
     if path.suffix != ".toml" and "/" not in text and "\\" not in text:
         path = BUILTIN_DIR / f"{text}.toml"
         if not path.is_file():
-            raise RobotFileError(f"unknown robot {text!r} (built-in: {', '.join(builtin_names())};"
+            raise RobotFileError(f"unknown robot {text!r} (built-in: "
+                                 f"{', '.join(builtin_names(True))};"
                                  " or give a path to a .toml robot file)")
     if not path.is_file():
         raise RobotFileError(f"{path}: robot file not found")

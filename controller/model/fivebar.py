@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,16 @@ ACTUATED = (0, 2)  # θ1, θ2 in q
 PASSIVE = (1, 3)  # φ1, φ2 in q
 #: below this |det| (m²) of K* or of the legs' Jacobian a pose counts as singular
 SINGULAR_DET = 2e-3
+
+
+@dataclass(frozen=True)
+class FiveBarInfo:
+    """The descriptive part of a five-bar file (what ``vrc robots`` lists)."""
+
+    description: str
+    source: str
+    illustrative: bool
+    nominal_payload: float = 0.0
 
 
 class FiveBar:
@@ -120,6 +131,7 @@ class FiveBar:
         self.home = arr([deg(v) for v in home])
         self.tool = np.eye(4)
         self.payload_mass = 0.0
+        self.spec = FiveBarInfo(self.description, rob.string("source"), self.illustrative)
         self.path = source
         self.model = self._build()
         self.data = self.model.createData()

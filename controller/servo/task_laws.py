@@ -15,6 +15,9 @@ def make_task_law(law: ControlLaw, model: object, cell: object | None) -> ServoL
         from vrc.controller.servo.parallel import ParallelLaw
 
         return ParallelLaw(model)
+    if getattr(model, "kinematic_class", "") == "fivebar":
+        raise ServoError(f"the {law.value} law is for serial arms; the five-bar runs the "
+                         "joint-space laws and parallel")
     spec = getattr(model, "cartesian", None)
     if spec is None:
         raise ServoError(f"the {law.value} law needs a robot model with Cartesian gains")

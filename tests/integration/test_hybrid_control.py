@@ -5,8 +5,7 @@
   (constraint error = the penalty penetration λ/k), the contact force measured by the plant's
   sensor tracks λ(t), the tangential motion does not change when λ(t) does, and the normal
   component λ∇F does no work (∫ τ_nᵀ q̇ dt ≈ 0, the seed's λ dF/dt = 0);
-* the 6-axis grinding pass (puma560, MOVE LINEAR on a plate, friction 0.3) with a step in the
-  commanded force: force and path errors along the plane;
+* (the 6-axis grinding pass with a force step: tests/integration/test_task_programs.py, grind);
 * with 20 % mass error in the controller's model the constrained 2R stays bounded.
 """
 
@@ -140,42 +139,3 @@ def test_constrained_2r_with_twenty_percent_mass_error_stays_bounded(arm2, arc, 
     assert np.abs(e_exact).max() < np.abs(e).max() < 0.01
     err = (run.extra["f_n"] - run.extra["lam"])[_moving(run, arc)]
     assert np.abs(err).max() < 5.0
-
-
-def test_grinding_pass_with_a_force_step():
-    puma = load_robot("puma560")
-    q0 = np.array([0.0, 0.6, -2.2, 0.0, -0.8, 0.0])
-    t0 = puma.fk(q0)
-    cell = parse_cell(f"""
-[[surface]]
-name = "plate"
-kind = "plane"
-point = [0.0, 0.0, {t0[2, 3] * 1e3}]
-normal = [0.0, 0.0, 1.0]
-stiffness = 2.0e5
-damping = 800.0
-friction = 0.3
-[contact]
-surface = "plate"
-profile = [[0.0, 20.0], [0.5, 20.0], [0.51, 40.0]]
-""")
-    t1 = t0.copy()
-    t1[:3, 3] += [0.0, 0.3, 0.0]
-    ref = PlannedReference(plan_move(puma, Move(Interpolation.LINEAR, t1, lin_spd=0.4),
-                                     JointState(q0)))
-    run = _hybrid_run(puma, cell, ref)
-    x = run.extra
-    err = x["f_n"] - x["lam"]
-    rows = {"20 N": (run.t > 0.05) & (run.t < 0.5),
-            "40 N (after 50 ms)": (run.t > 0.56) & (run.t < ref.duration)}
-    print("\npuma560 grinding pass, 300 mm on a plate, friction 0.3")
-    print(f"{'phase':<20}{'force max N':>12}{'force rms N':>12}{'path max mm':>12}")
-    for name, window in rows.items():
-        f = err[window]
-        print(f"{name:<20}{np.abs(f).max():12.3f}{np.sqrt(np.mean(f**2)):12.3f}"
-              f"{1e3 * x['e_t'][window].max():12.4f}")
-        assert np.sqrt(np.mean(f**2)) < 0.5 and np.abs(f).max() < 3.0
-        assert x["e_t"][window].max() < 1e-4  # path along the plane within 0.1 mm
-    tip = np.array([puma.fk(q)[:3, 3] for q in run.q])
-    np.testing.assert_allclose(tip[-1, :2], t1[:2, 3], atol=1e-4)
-    assert np.all(tip[50:, 2] < t0[2, 3])  # in contact throughout

@@ -73,6 +73,8 @@ def test_grind_pass_tracks_the_commanded_force(tmp_path):
     assert np.sqrt(np.mean(err**2)) < 1.0 and np.abs(err).max() < 6.0
     assert {20.0, 40.0} <= {round(v) for v in expected}  # both sides of the step
     assert np.all(np.abs(z[pass_rows & (t > 0.05)] - 0.600) < 5e-4)  # on the plate
+    # path error along the plate: the pass stays on its line x = 737 mm
+    assert np.max(np.abs(trace["x"][pass_rows] - 0.737)) < 2e-4
     assert np.all(f_n[trace["line"] == 11] == 0)  # no contact on the joint move from home
 
 
@@ -109,3 +111,10 @@ def test_hybrid_without_a_contact_table_is_refused(tmp_path, control):
     proc = run_vrc("run", str(PROGRAMS / "transfer.pdl"), "--control", control,
                    "--cell", str(tmp_path / "c.cell.toml"))
     assert proc.returncode == 2 and "[contact]" in proc.stderr
+
+
+def test_task_laws_are_refused_on_the_five_bar():
+    proc = run_vrc("run", str(PROGRAMS / "square5.pdl"), "--robot", "fivebar", "--control",
+                   "cartesian")
+    assert proc.returncode == 2 and "serial arms" in proc.stderr
+    assert "Traceback" not in proc.stderr
