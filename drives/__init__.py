@@ -7,7 +7,7 @@ Public API: see ``drives/API.md``.
 from vrc.drives.axis import AxisParams, Scaling
 from vrc.drives.bus import CycleStats, LockstepBus, LockstepChannel
 from vrc.drives.errors import BusLoadError, ConfigurationError, DriveError
-from vrc.drives.plant import ArmDynamics, Plant
+from vrc.drives.plant import ArmDynamics, ExternalForce, Plant
 from vrc.drives.system import DriveSystem, PlantState
 from vrc.drives.timing import (
     BusLoadWarning,
@@ -28,6 +28,7 @@ __all__ = [
     "CycleStats",
     "DriveError",
     "DriveSystem",
+    "ExternalForce",
     "FrameSpec",
     "LockstepBus",
     "LockstepChannel",

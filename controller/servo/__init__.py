@@ -1,5 +1,6 @@
-"""Servo layer: the four control laws of DESIGN.md, delay compensation, reference trajectories
-and error figures."""
+"""Servo layer: the control laws of DESIGN.md (the four joint-space laws here; seed 000's
+Cartesian, hybrid and parallel laws in ``cartesian``, ``hybrid``, ``parallel``, built through
+:func:`make_law` as well), delay compensation, reference trajectories and error figures."""
 
 from vrc.controller.servo.delay import predict_state
 from vrc.controller.servo.errors import ServoError
