@@ -250,7 +250,9 @@ class FiveBar:
         k, kstar = ps[:, list(ACTUATED)], ps[:, list(PASSIVE)]
         out = np.zeros((4, 2))
         out[list(ACTUATED)] = np.eye(2)
-        out[list(PASSIVE)] = -np.linalg.solve(kstar, k)
+        det = kstar[0, 0] * kstar[1, 1] - kstar[0, 1] * kstar[1, 0]
+        inv = np.array([[kstar[1, 1], -kstar[0, 1]], [-kstar[1, 0], kstar[0, 0]]]) / det
+        out[list(PASSIVE)] = -inv @ k
         return out
 
     def estimate(self, theta: np.ndarray, theta_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -381,6 +383,12 @@ class FiveBar:
         m[self._lower] = m.T[self._lower]  # CRBA fills the upper triangle
         return m
 
+    def full_mass_inverse(self, q: np.ndarray) -> np.ndarray:
+        """M(q)⁻¹ (4, 4) (Pinocchio's ABA-based algorithm, no factorisation)."""
+        minv = pin.computeMinverse(self.model, self.data, q)
+        minv[self._lower] = minv.T[self._lower]
+        return minv
+
     def full_bias(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """b(q, q̇) = C q̇ + g (4,) of the open tree, with the motors' friction (actuated)."""
         b = pin.rnea(self.model, self.data, q, qd, self._zero4).copy()
@@ -395,8 +403,7 @@ class FiveBar:
         """q̈ (4,) of the closed chain under actuated torques τ (2,): the seed's
         M q̈ = f − Ψᵀ (Ψ M⁻¹ Ψᵀ)⁻¹ (Ψ M⁻¹ f + Ψ̇ q̇ + 2α Ψ q̇ + β² η), f = S τ − b — with
         Baumgarte's terms α, β (1/s) pulling a drifted η back to zero (α = β = 0: the seed's)."""
-        minv = pin.computeMinverse(self.model, self.data, q)  # ABA-based, no LAPACK call
-        minv[self._lower] = minv.T[self._lower]
+        minv = self.full_mass_inverse(q)  # ABA-based, no LAPACK call
         f = -self.full_bias(q, qd)
         f[0] += tau[0]
         f[2] += tau[1]

@@ -39,14 +39,18 @@ def partitioned_terms(model: object, q: np.ndarray, qd: np.ndarray
 
     m = model.full_mass_matrix(q)
     b = model.full_bias(q, qd)
-    ps = model.psi(q)
-    minv_pt = np.linalg.solve(m, ps.T)
-    g_inv = np.linalg.inv(ps @ minv_pt)
+    _, ps, drift = model.loop_terms(q, qd)
+    minv_pt = model.full_mass_inverse(q) @ ps.T
+    g_inv = _inv2(ps @ minv_pt)
     proj = np.eye(4) - ps.T @ g_inv @ minv_pt.T  # P = I − Ψᵀ G⁻¹ Ψ M⁻¹ (M symmetric)
-    s = np.zeros((4, 2))
-    s[list(ACTUATED), [0, 1]] = 1.0
-    big_b = proj @ b + ps.T @ g_inv @ model.psi_dot_qd(q, qd)
-    return m, proj @ s, big_b, ps
+    big_b = proj @ b + ps.T @ g_inv @ drift
+    return m, proj[:, list(ACTUATED)], big_b, ps  # A = P S: S picks the actuated columns
+
+
+def _inv2(g: np.ndarray) -> np.ndarray:
+    """The inverse of a 2 × 2 matrix in closed form."""
+    det = g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0]
+    return np.array([[g[1, 1], -g[0, 1]], [-g[1, 0], g[0, 0]]]) / det
 
 
 class ParallelLaw(ServoLaw):
@@ -83,8 +87,9 @@ class ParallelLaw(ServoLaw):
         act, pas = list(ACTUATED), list(PASSIVE)
         tp[act] = ref.qdd + self.kv * (ref.qd - fb.qd) + self.kp * (ref.q - fb.q)
         # passive part from the loop closure: K τ'_θ + K* τ'_φ = −Ψ̇ q̇
-        tp[pas] = -np.linalg.solve(ps[:, pas], ps[:, act] @ tp[act] + m.psi_dot_qd(q, qd))
-        tau = np.linalg.pinv(a) @ (mass @ tp + b)
+        tp[pas] = -_inv2(ps[:, pas]) @ (ps[:, act] @ tp[act] + m.psi_dot_qd(q, qd))
+        # A⁺ = (AᵀA)⁻¹ Aᵀ: A (4 × 2) has full column rank away from singularities
+        tau = _inv2(a.T @ a) @ (a.T @ (mass @ tp + b))
         t1, t2 = m.singularity(q)
         self.cycles += 1
         self.min_type1 = min(self.min_type1, abs(t1))
