@@ -24,6 +24,7 @@ from vrc.drives.motor import OFF, RUN_CSP, STOP, ServoLoops
 from vrc.drives.node import _SUPPORTED, DriveNode
 from vrc.drives.pdo import Pdo
 from vrc.drives.plant import ArmDynamics, Plant
+from vrc.drives.supervision import SyncWatch
 from vrc.drives.timing import FrameSpec
 
 _OP = NmtState.OPERATIONAL
@@ -92,6 +93,7 @@ class DriveSystem:
         self._dispatch: dict[int, list] = {}
         self._event_tpdos = False
         self._notifier: can.Notifier | None = None
+        self.sync_watch = SyncWatch()  # SYNC-loss supervision of the master
         self.nodes = [
             DriveNode(self, i, nid, p, can_fd)
             for i, (nid, p) in enumerate(zip(ids, params, strict=True))
@@ -237,6 +239,7 @@ class DriveSystem:
     def _on_sync(self, msg: can.Message) -> None:
         if self.auto_advance:
             self.advance(self.interpolation_period())
+        self.sync_watch.seen(self.nodes, self.time)
         apply = self._apply_rpdo
         for node in self.nodes:
             if node.nmt_state is _OP and node.alive:
@@ -386,6 +389,7 @@ class DriveSystem:
                     # standstill, or the ramp cannot be followed (no torque): brake anyway
                     nodes[i].stop_complete()
         now = self.time
+        self.sync_watch.check(nodes, now)
         for node in nodes:
             if node.alive and (node.hb_period > 0 or node.consumers):
                 node.check_heartbeats(now)

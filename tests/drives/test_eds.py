@@ -1,8 +1,9 @@
-"""The shipped EDS: generated from the object table, loadable by canopen, complete."""
+"""The shipped EDS: generated from the object table by canopen.export_od, loadable by canopen,
+complete."""
 
 import canopen
 from vrc.drives.cia402 import OpMode, supported_modes_bits
-from vrc.drives.eds import EDS_PATH, render_eds
+from vrc.drives.eds import EDS_PATH, write_eds
 
 # CANOPEN.md §1.1 plus the communication objects the brief names
 REQUIRED = [
@@ -15,8 +16,22 @@ REQUIRED = [
 ]
 
 
-def test_shipped_file_matches_generator():
-    assert EDS_PATH.read_text(encoding="ascii") == render_eds()
+def _entries(od: canopen.ObjectDictionary) -> dict:
+    out = {}
+    for obj in od.values():
+        for var in obj.subindices.values() if hasattr(obj, "subindices") else [obj]:
+            out[(var.index, var.subindex)] = (
+                var.name, var.data_type, var.access_type, var.default, var.pdo_mappable,
+                var.min, var.max)  # fmt: skip
+    return out
+
+
+def test_shipped_file_matches_generator(tmp_path):
+    # compared as canopen parses them (export_od stamps the modification date)
+    fresh = write_eds(tmp_path / "fresh.eds")
+    shipped = _entries(canopen.import_od(str(EDS_PATH), 7))
+    assert shipped == _entries(canopen.import_od(str(fresh), 7))
+    assert len(shipped) > 150
 
 
 def test_loads_with_canopen_and_has_every_object():

@@ -1,0 +1,58 @@
+"""The drives' supervision of their master: SYNC loss (CiA 301 SYNC consumer, 0x1006).
+
+The heartbeat consumer (0x1016) lives with the node (:meth:`drives.node.DriveNode.
+check_heartbeats`); this module watches the SYNC. Like CANopenNode's SYNC consumer, a node
+that has received a SYNC in OPERATIONAL expects the next one within 1.5 × the communication
+cycle period 0x1006; when it does not come, the node signals EMCY 0x8100 (communication) and
+takes the CiA 402 fault reaction (0x605E: quick-stop ramp, then FAULT, brake closed). The
+watch re-arms with the next SYNC, so one loss gives one EMCY.
+
+All times are the drive system's clock (s): the virtual clock in lock-step runs, the
+wall-clock-paced clock in `vrc drives`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+from vrc.drives.cia402 import EmcyCode, NmtState
+
+if TYPE_CHECKING:
+    from vrc.drives.node import DriveNode
+
+#: a SYNC is overdue after this many communication cycle periods (CANopenNode uses 1.5)
+SYNC_TIMEOUT_FACTOR = 1.5
+
+
+class SyncWatch:
+    """Last SYNC time per node; :meth:`check` faults the nodes whose SYNC is overdue."""
+
+    def __init__(self) -> None:
+        self._last: dict[int, float] = {}
+
+    def seen(self, nodes: Sequence[DriveNode], now: float) -> None:
+        """A SYNC arrived at ``now`` s: (re-)arm every node that is OPERATIONAL."""
+        last = self._last
+        for node in nodes:
+            if node.nmt_state is NmtState.OPERATIONAL:
+                last[node.node_id] = now
+
+    def check(self, nodes: Sequence[DriveNode], now: float) -> None:
+        """Fault every armed, OPERATIONAL node whose SYNC is overdue at ``now`` s."""
+        last = self._last
+        if not last:
+            return
+        for node in nodes:
+            t = last.get(node.node_id)
+            if t is None:
+                continue
+            period_us = node.values[(0x1006, 0)]
+            if not period_us or node.nmt_state is not NmtState.OPERATIONAL or not node.alive:
+                del last[node.node_id]  # not a SYNC consumer (any more): disarm
+                continue
+            timeout = SYNC_TIMEOUT_FACTOR * period_us * 1e-6
+            if now - t > timeout + 1e-12:
+                del last[node.node_id]  # one EMCY per loss; the next SYNC re-arms
+                node.fault(EmcyCode.SYNC_LOST,
+                           f"no SYNC for {1e3 * (now - t):.1f} ms (0x1006 = {period_us} µs)")
