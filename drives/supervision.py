@@ -28,8 +28,10 @@ SYNC_TIMEOUT_FACTOR = 1.5
 class SyncWatch:
     """Last SYNC time per node; :meth:`check` faults the nodes whose SYNC is overdue."""
 
-    def __init__(self) -> None:
+    def __init__(self, factor: float = SYNC_TIMEOUT_FACTOR) -> None:
         self._last: dict[int, float] = {}
+        #: a SYNC is overdue after ``factor`` × 0x1006 (raise it for masters on busy hosts)
+        self.factor = factor
 
     def seen(self, nodes: Sequence[DriveNode], now: float) -> None:
         """A SYNC arrived at ``now`` s: (re-)arm every node that is OPERATIONAL."""
@@ -51,7 +53,7 @@ class SyncWatch:
             if not period_us or node.nmt_state is not NmtState.OPERATIONAL or not node.alive:
                 del last[node.node_id]  # not a SYNC consumer (any more): disarm
                 continue
-            timeout = SYNC_TIMEOUT_FACTOR * period_us * 1e-6
+            timeout = self.factor * period_us * 1e-6
             if now - t > timeout + 1e-12:
                 del last[node.node_id]  # one EMCY per loss; the next SYNC re-arms
                 node.fault(EmcyCode.SYNC_LOST,

@@ -84,6 +84,11 @@ class MasterConfig:
     following_error_window: float | None = None  # joint rad → 0x6065 (None: drive default)
     following_error_timeout_ms: int | None = None  # 0x6066
     tpdo_wait_s: float = 0.5  # threaded buses only: how long feedback() waits for the TPDOs
+    # The master's own heartbeat (0x700 + master_node, every master_heartbeat_ms; None: the
+    # nodes' heartbeat_ms, 0: none), which every drive consumes (0x1016:1) with the time-out
+    # heartbeat_consumer_s: a master that dies makes the drives stop on their own.
+    master_node: int = 0x7F
+    master_heartbeat_ms: int | None = None
 
 
 @dataclass(frozen=True)
@@ -192,6 +197,10 @@ class CanopenMaster:
         self._last_stamp = 0.0
         self.bus_idle_at = 0.0
         self._hb_queue: list[int] = []
+        hb_ms = config.heartbeat_ms if config.master_heartbeat_ms is None \
+            else config.master_heartbeat_ms
+        self.heartbeat_period = hb_ms / 1000.0  # s, 0: the master produces no heartbeat
+        self._hb_next: float | None = None
         self._all_in = threading.Event()
         # canopen network for SDO only; frames reach it through our receive hook.
         self.network = canopen.Network(bus)
@@ -338,6 +347,10 @@ class CanopenMaster:
         self._write(node, Obj.INTERPOLATION_PERIOD, 1, value)
         self._write(node, Obj.INTERPOLATION_PERIOD, 2, index)
         self._write(node, Obj.PRODUCER_HEARTBEAT, 0, 0)  # started staggered, see sync()
+        if self.heartbeat_period > 0:  # the drive watches the master's heartbeat
+            consumer_ms = max(1, round(cfg.heartbeat_consumer_s * 1000))
+            self._write(node, Obj.CONSUMER_HEARTBEAT, 1,
+                        (cfg.master_node & 0x7F) << 16 | min(consumer_ms, 0xFFFF))
         self._write(node, Obj.MAX_TORQUE, 0, int(min(65535, p.peak_torque / p.rated_torque * 1000)))
         lo, hi = (int(c) for c in np.rint(np.array([p.q_min, p.q_max]) * p.counts_per_rad))
         self._write(node, Obj.SOFTWARE_POSITION_LIMIT, 1, lo)
@@ -438,6 +451,20 @@ class CanopenMaster:
         self._received = 0
         self._all_in.clear()
         self.bus.send(can.Message(arbitration_id=COB_SYNC, data=b"", is_extended_id=False))
+        if self.heartbeat_period > 0 and self.state is not MasterState.INIT:
+            self._produce_heartbeat()
+
+    def _produce_heartbeat(self) -> None:
+        """Send the master's heartbeat when due (on the master's clock; a late cycle sends one
+        heartbeat, not a burst)."""
+        now = self.clock()
+        if self._hb_next is not None and now + 1e-9 < self._hb_next:
+            return
+        self._hb_next = (now if self._hb_next is None else max(self._hb_next, now - 1e-9)) \
+            + self.heartbeat_period
+        self.bus.send(can.Message(arbitration_id=0x700 + (self.config.master_node & 0x7F),
+                                  data=bytes([int(NmtState.OPERATIONAL)]),
+                                  is_extended_id=False))
 
     def feedback(self) -> CycleFeedback:
         """Decode this cycle's TPDOs and supervise: a missing TPDO, an expired heartbeat or a
