@@ -37,7 +37,7 @@ from vrc.drives.node import DYNAMIC
 from vrc.drives.supervision import SYNC_TIMEOUT_FACTOR
 
 __all__ = ["DriveInjection", "DriveServer", "DriveServerError", "InjectKind", "ServeOptions",
-           "ServeSummary", "parse_injection", "parse_nodes", "plot_session"]
+           "ServeSummary", "parse_injection", "parse_nodes", "plot_session", "write_node_eds"]
 
 #: the drives' clock may fall this far behind the wall clock before it slips (s)
 MAX_LAG_S = 0.1
@@ -253,15 +253,9 @@ class DriveServer:
         torque) as defaults: ``<folder>/<robot>_node<ID>.eds``. Computed process values
         (statusword, actual values) keep the generic default."""
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            paths = []
-            for node in self.system.nodes:
-                values = {k: v for k, v in node.values.items() if k not in DYNAMIC}
-                path = folder / f"{self.robot.name}_node{node.node_id}.eds"
-                paths.append(write_eds(path, values, node.node_id))
+            return write_node_eds(self.system, folder, self.robot.name)
         except OSError as exc:
             raise UsageError(f"--eds-out: cannot write into {folder}: {exc.strerror}") from None
-        return paths
 
     # ------------------------------------------------------------------ frames
 
@@ -450,6 +444,18 @@ class _RawCode(int):
     @property
     def name(self) -> str:
         return f"EMCY_0x{int(self):04X}"
+
+
+def write_node_eds(system: DriveSystem, folder: Path, prefix: str) -> list[Path]:
+    """``<folder>/<prefix>_node<ID>.eds`` for every node of ``system``, with the node's present
+    values (call it before a master changes them: power-on values) except the computed
+    process values (:data:`drives.node.DYNAMIC`); raises OSError."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for node in system.nodes:
+        values = {k: v for k, v in node.values.items() if k not in DYNAMIC}
+        paths.append(write_eds(folder / f"{prefix}_node{node.node_id}.eds", values, node.node_id))
+    return paths
 
 
 def _stdout(text: str) -> None:

@@ -191,7 +191,8 @@ class EmcyCode(IntEnum):
     POSITION_SENSOR = 0x7300
     SYNC_LOST = 0x8100  # communication: SYNC overdue (CANopenNode CO_EMC_COMMUNICATION)
     HEARTBEAT = 0x8130
-    PDO_LENGTH = 0x8210
+    PDO_LENGTH = 0x8210  # RPDO shorter than its mapping: not processed
+    PDO_LENGTH_EXCEEDED = 0x8220  # RPDO longer than its mapping: processed
     RPDO_TIMEOUT = 0x8250
     FOLLOWING_ERROR = 0x8611
     REFERENCE_LIMIT = 0x8612

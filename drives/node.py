@@ -106,6 +106,7 @@ class DriveNode:
         self.consumers: list[list] = []  # [node, timeout_s, last_seen or None]
         self.pos_clamped = False
         self.stop_started = 0.0  # s, when the present stop ramp began
+        self.rpdo_length_errors: dict[int, EmcyCode] = {}  # RPDO number -> signalled EMCY
 
     # ------------------------------------------------------------------ object values
     def reset_application(self) -> None:
@@ -151,6 +152,7 @@ class DriveNode:
                 self.values[key] = var.default if var.default is not None else 0
         self.hb_period = 0.0
         self.consumers = []
+        self.rpdo_length_errors = {}
         self.compile_pdos()
         if send_bootup:
             self.boot()

@@ -58,10 +58,8 @@ class SdoServer:
 
     def handle(self, data: bytes) -> bytes | None:
         """Process one request frame (8 bytes); returns the response frame's data."""
-        if len(data) < 1:
-            return None
-        if len(data) < 8:
-            data = bytes(data) + bytes(8 - len(data))
+        if len(data) != 8:
+            return None  # CiA 301: an SDO frame has 8 data bytes; others are ignored (no answer)
         cmd = data[0]
         ccs = cmd >> 5
         if ccs == 4:  # abort from the client

@@ -1,4 +1,5 @@
-"""The drives' supervision of their master: SYNC loss (CiA 301 SYNC consumer, 0x1006).
+"""The drives' supervision of their master: SYNC loss (CiA 301 SYNC consumer, 0x1006) and
+RPDOs of the wrong length.
 
 The heartbeat consumer (0x1016) lives with the node (:meth:`drives.node.DriveNode.
 check_heartbeats`); this module watches the SYNC. Like CANopenNode's SYNC consumer, a node
@@ -16,10 +17,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from vrc.drives.cia402 import EmcyCode, NmtState
+from vrc.drives.cia402 import EmcyCode, ErrorRegister, NmtState
 
 if TYPE_CHECKING:
     from vrc.drives.node import DriveNode
+    from vrc.drives.pdo import Pdo
 
 #: a SYNC is overdue after this many communication cycle periods (CANopenNode uses 1.5)
 SYNC_TIMEOUT_FACTOR = 1.5
@@ -58,3 +60,23 @@ class SyncWatch:
                 del last[node.node_id]  # one EMCY per loss; the next SYNC re-arms
                 node.fault(EmcyCode.SYNC_LOST,
                            f"no SYNC for {1e3 * (now - t):.1f} ms (0x1006 = {period_us} µs)")
+
+
+def rpdo_length_error(node: DriveNode, pdo: Pdo, n_bytes: int) -> bool:
+    """An RPDO frame of ``n_bytes`` for ``pdo`` whose mapping has another length (CiA 301,
+    as CANopenNode does it): shorter → EMCY 0x8210 and the frame is dropped (returns True);
+    longer → EMCY 0x8220 and the mapped bytes are used (returns False). One EMCY per kind
+    while the error lasts (not one per frame): it is re-armed by a frame of the right
+    length."""
+    short = n_bytes < pdo.length
+    code = EmcyCode.PDO_LENGTH if short else EmcyCode.PDO_LENGTH_EXCEEDED
+    flags = node.rpdo_length_errors
+    if pdo.number not in flags or flags[pdo.number] != code:
+        flags[pdo.number] = code
+        node.send_emcy(int(code), int(ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION))
+    return short
+
+
+def rpdo_length_ok(node: DriveNode, pdo: Pdo) -> None:
+    """A frame of the right length arrived: the next length error signals again."""
+    node.rpdo_length_errors.pop(pdo.number, None)

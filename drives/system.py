@@ -24,7 +24,7 @@ from vrc.drives.motor import OFF, RUN_CSP, STOP, ServoLoops
 from vrc.drives.node import _SUPPORTED, DriveNode
 from vrc.drives.pdo import Pdo
 from vrc.drives.plant import ArmDynamics, Plant
-from vrc.drives.supervision import SyncWatch
+from vrc.drives.supervision import SyncWatch, rpdo_length_error, rpdo_length_ok
 from vrc.drives.timing import FrameSpec
 
 _OP = NmtState.OPERATIONAL
@@ -207,9 +207,12 @@ class DriveSystem:
         def handle(msg: can.Message) -> None:
             if not node.alive or node.nmt_state is not _OP:
                 return
-            if len(msg.data) < pdo.length:
-                node.send_emcy(int(EmcyCode.PDO_LENGTH), 0x10)
-                return
+            size = len(msg.data)
+            if size != pdo.length:
+                if rpdo_length_error(node, pdo, size):
+                    return
+            elif node.rpdo_length_errors:
+                rpdo_length_ok(node, pdo)
             values = pdo.packer.unpack_from(msg.data)
             if pdo.synchronous:
                 pdo.pending = values
