@@ -403,7 +403,13 @@ class DriveServer:
         self._loggers.append(logger)
         tap = self._open_bus()
         self._buses.append(tap)
-        self._notifiers.append(can.Notifier(tap, [logger], timeout=0.05))
+        # a plain function as listener: Notifier.stop() would stop (close) a Logger before the
+        # frames still queued on the tap are written
+        self._notifiers.append(can.Notifier(tap, [self._log_frame], timeout=0.05))
+
+    def _log_frame(self, msg: can.Message) -> None:
+        for logger in self._loggers:
+            logger(msg)
 
     def close(self) -> None:
         """Stop the threads, flush trace and log, close the buses (idempotent)."""

@@ -100,15 +100,16 @@ def execute(args: argparse.Namespace) -> int:
 
     try:
         server = DriveServer(options, write=status)
-        if args.eds_out is not None:
-            for path in server.write_eds_files(args.eds_out):
-                print(f"wrote {path}", flush=True)
-        ids = ", ".join(map(str, server.node_ids))
-        print(f"vrc drives: {server.robot.name}, nodes {ids} on {server.kind}:{server.channel}"
-              f"{f', payload {args.payload:g} kg' if args.payload else ''}; Ctrl-C ends",
-              flush=True)
+        # from here on SIGTERM ends the session like Ctrl-C: trace and logs flushed
         previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
         try:
+            if args.eds_out is not None:
+                for path in server.write_eds_files(args.eds_out):
+                    print(f"wrote {path}", flush=True)
+            ids = ", ".join(map(str, server.node_ids))
+            payload = f", payload {args.payload:g} kg" if args.payload else ""
+            print(f"vrc drives: {server.robot.name}, nodes {ids} on "
+                  f"{server.kind}:{server.channel}{payload}; Ctrl-C ends", flush=True)
             summary = server.serve()
         finally:
             signal.signal(signal.SIGTERM, previous)
