@@ -2,14 +2,22 @@
 the arm's physics behind them, served on a live CAN bus for any master (a PLC, ros2_canopen,
 a motion card, a script with the ``canopen`` package).
 
-Threads: python-can's Notifier hands every received frame to the drives (NMT, SDO, RPDOs,
-SYNC, heartbeats); the serving loop (the caller's thread) advances the inner loops and the
-plant by the wall clock, in steps of the inner period (0.25 ms at 4 kHz), at most 1 ms per
-lock hold, so a SYNC is answered within about a millisecond. One lock orders the two. This is
-the real-time pacer at the edge of DESIGN.md "Time": when the host cannot keep up, the drives'
-clock slips (counted as overruns) instead of jumping, so the physics stays continuous; every
-supervision time (heartbeat consumer 0x1016, SYNC loss 0x1006, following error) runs on that
-clock.
+One loop in the caller's thread does everything, so nothing needs a lock and no thread can
+starve another: it hands every frame that has arrived to the drives (NMT, SDO, RPDOs, SYNC,
+heartbeats: communication first), then advances the inner loops and the plant by the wall
+clock in steps of the inner period (0.25 ms at 4 kHz), at most 1 ms at a time, so a SYNC is
+answered within about a millisecond; with nothing to do it waits for the next frame or step.
+This is the real-time pacer at the edge of DESIGN.md "Time": when the host cannot keep up, the
+drives' clock slips (counted as overruns) instead of jumping, so the physics stays continuous;
+every supervision time (heartbeat consumer 0x1016, SYNC loss 0x1006, following error) runs on
+that clock. Only ``--can-log`` has a thread of its own (a tap bus and its Notifier).
+
+``--clock sync`` is for hosts too slow for real time (an emulated guest): every SYNC advances
+the drives' clock by one cycle period (0x1006, else 0x60C2) before it is handled, so the plant
+runs exactly one cycle at the inner rate between two SYNCs however late the frames are
+handled; the frames are handled in their order on the wire. While no SYNC comes for longer
+than the SYNC-loss time (before the first SYNC, or when the master loses it) the clock follows
+the wall clock again, so the heartbeat and SYNC-loss supervision still expire.
 """
 
 from __future__ import annotations
@@ -36,12 +44,15 @@ from vrc.drives.eds import write_eds
 from vrc.drives.node import DYNAMIC
 from vrc.drives.supervision import SYNC_TIMEOUT_FACTOR
 
-__all__ = ["DriveInjection", "DriveServer", "DriveServerError", "InjectKind", "ServeOptions",
-           "ServeSummary", "parse_injection", "parse_nodes", "plot_session", "write_node_eds"]
+__all__ = ["ClockMode", "DriveInjection", "DriveServer", "DriveServerError", "InjectKind",
+           "ServeOptions", "ServeSummary", "parse_injection", "parse_nodes", "plot_session",
+           "write_node_eds"]
 
 #: the drives' clock may fall this far behind the wall clock before it slips (s)
 MAX_LAG_S = 0.1
-#: longest stretch of plant time advanced under one lock hold (s)
+#: frames handled before the plant gets its next step, whatever the rate of arrival
+MAX_FRAMES_PER_STEP = 256
+#: longest stretch of plant time advanced before the frames are looked at again (s)
 CHUNK_S = 0.001
 
 _NMT_SHORT = {NmtState.BOOTUP: "BOOT", NmtState.STOPPED: "STOP", NmtState.OPERATIONAL: "OP",
@@ -56,6 +67,13 @@ _402_SHORT = {
 
 class DriveServerError(ControllerError):
     """The drives cannot be served (bus, robot or option problem); the message says why."""
+
+
+class ClockMode(Enum):
+    """What drives the drives' clock (`vrc drives --clock`)."""
+
+    WALL = "wall"  # the wall clock (real time; slips when the host cannot keep up)
+    SYNC = "sync"  # one cycle period per SYNC; the wall clock while no SYNC comes
 
 
 class InjectKind(Enum):
@@ -128,6 +146,7 @@ class ServeOptions:
     payload_kg: float = 0.0
     inner_rate_hz: float = 4000.0
     sync_loss_periods: float = SYNC_TIMEOUT_FACTOR  # SYNC overdue after this × 0x1006
+    clock: ClockMode = ClockMode.WALL
     status: bool = False  # the one-line status display (on a terminal)
 
 
@@ -222,7 +241,8 @@ class DriveServer:
         if not options.sync_loss_periods > 1:
             raise UsageError(f"--sync-loss must be > 1 period, got {options.sync_loss_periods}")
         self.system.sync_watch.factor = options.sync_loss_periods
-        self.lock = threading.Lock()
+        self.system.auto_advance = options.clock is ClockMode.SYNC
+        self._last_sync = -1.0  # wall s of the last SYNC handled
         self._stop = threading.Event()
         self._sync = _SyncStats()
         self._sync_cob = self.system.nodes[0].values[(0x1005, 0)] & 0x7FF
@@ -260,13 +280,13 @@ class DriveServer:
     # ------------------------------------------------------------------ frames
 
     def _on_frame(self, msg: can.Message) -> None:
-        """Notifier thread: hand the frame to the drives; note SYNCs (stats, trace row)."""
-        with self.lock:
-            self.system.on_message(msg)
-            if msg.arbitration_id == self._sync_cob and not msg.is_error_frame:
-                self._sync.add(time.perf_counter())
-                if self._trace is not None:
-                    self._trace_row()
+        """Hand the frame to the drives; note SYNCs (statistics, trace row)."""
+        self.system.on_message(msg)
+        if msg.arbitration_id == self._sync_cob and not msg.is_error_frame:
+            self._last_sync = time.perf_counter()
+            self._sync.add(self._last_sync)
+            if self._trace is not None:
+                self._trace_row()
 
     def _trace_row(self) -> None:
         system = self.system
@@ -294,9 +314,7 @@ class DriveServer:
                 self._trace = TraceWriter(opts.trace, self.robot.dof)
             if opts.can_log is not None:
                 self._start_log(opts.can_log)
-            self._notifiers.append(can.Notifier(self.bus, [self._on_frame], timeout=0.05))
-            with self.lock:
-                self.system.power_on()  # boot-up 0x700+n [00], then PRE-OPERATIONAL
+            self.system.power_on()  # boot-up 0x700+n [00], then PRE-OPERATIONAL
             self._loop()
         except KeyboardInterrupt:
             pass
@@ -306,28 +324,46 @@ class DriveServer:
 
     def _loop(self) -> None:
         system = self.system
+        recv = self.bus.recv
+        on_frame = self._on_frame
         h = system.h
         steps = max(1, round(CHUNK_S / h))
         chunk = steps * h
         until = self.options.until
-        sleeper = threading.Event()
         start = time.perf_counter()
         slip = 0.0
         next_status = start
+        sync_clock = self.options.clock is ClockMode.SYNC
+        anchor_wall, anchor_sim = start, system.time
         while not self._stop.is_set():
+            for _ in range(MAX_FRAMES_PER_STEP):  # communication first
+                msg = recv(timeout=0)
+                if msg is None:
+                    break
+                on_frame(msg)
             now = time.perf_counter()
-            lag = (now - start - slip) - system.time
+            if sync_clock:
+                # SYNCs drive the clock; once the SYNC is overdue (the SYNC-loss time) the
+                # wall clock does, so that the supervision expires
+                gap = now - max(self._last_sync, anchor_wall)
+                if self._last_sync > anchor_wall:
+                    anchor_wall, anchor_sim = self._last_sync, system.time
+                overdue = system.sync_watch.factor * system.interpolation_period()
+                lag = (anchor_sim + (now - anchor_wall)) - system.time if gap > overdue else 0.0
+            else:
+                lag = (now - start - slip) - system.time
             if lag >= chunk:
-                if lag > MAX_LAG_S:  # the host cannot keep up: let the clock slip
+                if lag > MAX_LAG_S and not sync_clock:  # cannot keep up: the clock slips
                     slip += lag - chunk
                     self.overruns += 1
-                with self.lock:
-                    system.advance(chunk)
-                    if self._injections:
-                        self._inject()
-                    self._watch_states()
-            else:
-                sleeper.wait(chunk - lag)
+                system.advance(chunk)
+            else:  # nothing due: wait for a frame or the next step
+                msg = recv(timeout=min(chunk - lag, 0.05))
+                if msg is not None:
+                    on_frame(msg)
+            if self._injections:
+                self._inject()
+            self._watch_states()
             if until is not None and system.time >= until - 1e-9:
                 break
             if self.options.status and now >= next_status:
@@ -427,9 +463,8 @@ class DriveServer:
         for logger in self._loggers:
             logger.stop()
         self._loggers = []
-        with self.lock:
-            if self._trace is not None:
-                self._trace.close()
+        if self._trace is not None:
+            self._trace.close()
         for bus in self._buses:
             bus.shutdown()
         self._buses = []

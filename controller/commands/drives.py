@@ -39,6 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sync-loss", type=_positive_float, default=1.5, metavar="PERIODS",
                         help="a SYNC is overdue after this many cycle periods 0x1006 "
                              "(default 1.5, as CANopenNode; raise it for a master on a busy host)")
+    parser.add_argument("--clock", choices=("wall", "sync"), default="wall",
+                        help="wall: real time (default); sync: one cycle period per SYNC, for "
+                             "hosts too slow for real time (the wall clock while no SYNC comes)")
     parser.add_argument("--no-status", action="store_true",
                         help="no status line (it is shown only on a terminal anyway)")
 
@@ -74,7 +77,7 @@ def _injection(text: str):
 
 
 def execute(args: argparse.Namespace) -> int:
-    from vrc.controller.drive_server import DriveServer, ServeOptions, plot_session
+    from vrc.controller.drive_server import ClockMode, DriveServer, ServeOptions, plot_session
 
     if args.can_log is not None and args.can_log.suffix.lower() not in (".log", ".asc", ".blf"):
         raise UsageError(f"--can-log: use a .log, .asc or .blf file, got {args.can_log}")
@@ -89,6 +92,7 @@ def execute(args: argparse.Namespace) -> int:
         robot=args.robot, bus=args.bus, nodes=args.nodes, eds_out=args.eds_out, trace=trace,
         can_log=args.can_log, until=args.until, inject=tuple(args.inject),
         payload_kg=args.payload, inner_rate_hz=args.inner_rate, sync_loss_periods=args.sync_loss,
+        clock=ClockMode(args.clock),
         status=sys.stderr.isatty() and not args.no_status,
     )
 
@@ -115,7 +119,11 @@ def execute(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
         print(summary.to_text(), flush=True)
         if args.plot is not None:
-            plot_session(trace, args.plot, server.robot)
+            if summary.trace_rows:
+                plot_session(trace, args.plot, server.robot)
+                print(f"wrote {args.plot}", flush=True)
+            else:
+                print(f"--plot: no SYNC received, {args.plot} not written", file=sys.stderr)
     finally:
         if scratch is not None:
             scratch.unlink(missing_ok=True)

@@ -22,8 +22,9 @@ from pathlib import Path
 import can
 import canopen
 import pytest
-from vrc.controller.drive_server import DriveServer, ServeOptions, parse_injection
+from vrc.controller.drive_server import DriveServer, ServeOptions, parse_injection, plot_session
 from vrc.controller.model import load_robot
+from vrc.controller.trace import read_trace
 
 from tests.vcan.canopen_master import Master402, run_scenario
 
@@ -78,8 +79,10 @@ def wait_until(predicate, what: str, deadline_s: float = 20.0) -> None:
         time.sleep(0.01)
 
 
-def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served):
-    s = served()
+def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served, tmp_path):
+    # 1 kHz plant: the cheapest that runs beside the master in one process on a busy host
+    trace = tmp_path / "trace.csv"
+    s = served(inner_rate_hz=1000.0, trace=trace)
     master = Master402("virtual", s.channel, NODES, s.eds, slow=5.0, consumer_ms=300)
     s.start()
     robot = load_robot("puma560")
@@ -102,6 +105,15 @@ def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served)
         assert abs(result.final_speed[n]) < 1e-3  # stopped, brake closed
     assert s.summary.syncs > 100
     assert any("EMCY 0x8130" in e for e in s.summary.events)
+    line = s.server.status_line()  # what the terminal shows
+    assert "SYNC" in line and all(f"{n}:OP/FLT" in line for n in NODES), line
+    # one trace row per SYNC, flushed at the end; the plot of the session
+    rows = read_trace(trace)
+    assert len(rows["t"]) == s.summary.trace_rows == s.summary.syncs
+    moved = rows["q1"][-1] - rows["q1"][0]
+    assert moved * direction[1] > 0.05  # joint 1 went the commanded way
+    png = plot_session(trace, tmp_path / "session.png", robot)
+    assert png.stat().st_size > 10_000
 
 
 def test_sync_loss_makes_every_drive_stop_with_emcy_8100(served):

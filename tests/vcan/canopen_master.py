@@ -1,8 +1,10 @@
 """A CiA 402 master written with the ``canopen`` package only (an implementation no one here
 wrote), for testing `vrc drives` as an integrator would: it loads the EDS files the drives
 wrote (``--eds-out``), configures the PDOs over SDO with canopen's CiA 301 procedure, produces
-its own heartbeat and the SYNC as periodic tasks (kernel timed on socketcan: the broadcast
-manager), walks every axis to OPERATION ENABLED with ``BaseNode402`` and streams CSP targets.
+its own heartbeat as a periodic task (kernel timed on socketcan: the broadcast manager), and
+runs cycles as a real master does (RPDOs, then SYNC, then the TPDOs that answer): it walks
+every axis to OPERATION ENABLED with canopen's CiA 402 transition table and streams CSP
+targets.
 
 Used by ``tests/vcan/test_drives_command.py`` (drives in another process, on vcan0) and by
 ``tests/controller/test_drives_server.py`` (drives in a thread, python-can ``virtual``).
@@ -16,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import canopen
+from canopen.profiles.p402 import State402
 
 MASTER_NODE = 0x7F  # the node ID of the master's own heartbeat (0x77F)
 OE = "OPERATION ENABLED"
@@ -23,7 +26,8 @@ OE = "OPERATION ENABLED"
 
 @dataclass
 class Samples:
-    """TPDO samples of one node: (wall s, value) lists per object index."""
+    """TPDO samples of one node: (cycle, value) lists per object index (the cycle of the SYNC
+    the TPDO answered, see :meth:`Master402.cycle`)."""
 
     rows: dict[int, list] = field(default_factory=dict)
 
@@ -35,15 +39,14 @@ class Master402:
     """The master of ``node_ids`` on ``interface``/``channel`` (see the module doc).
 
     ``eds`` maps node ID → EDS path; ``period_s`` is the SYNC period (= 0x1006 = 0x60C2);
-    ``tpdo_every`` the TPDO transmission type (every n-th SYNC); ``slow`` scales canopen's
+    TPDOs are synchronous, every SYNC (each cycle waits for its own); ``slow`` scales canopen's
     state-switch time-outs (an emulated guest is ~18× slower than the host).
     """
 
     def __init__(self, interface: str, channel: str, node_ids: list[int], eds: dict[int, Path],
-                 period_s: float = 0.004, tpdo_every: int = 1, slow: float = 1.0,
+                 period_s: float = 0.004, slow: float = 1.0,
                  heartbeat_s: float = 0.05, consumer_ms: int = 300) -> None:
         self.period_s = period_s
-        self.tpdo_every = tpdo_every
         self.slow = slow
         self.heartbeat_s = heartbeat_s
         self.consumer_ms = consumer_ms
@@ -54,11 +57,15 @@ class Master402:
         self.booted: set[int] = set()
         self._lock = threading.Lock()
         self._hb_task = None
+        self.k = -1  # cycle number of the last SYNC (-1: the periodic SYNC of start-up)
+        self._received = 0
+        self._expected = 2 * len(node_ids)  # TPDO1 + TPDO2 per node and SYNC
+        self._all_in = threading.Event()
         for n in node_ids:
             node = canopen.BaseNode402(n, str(eds[n]))
             for name in ("TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
                          "TIMEOUT_CHECK_TPDO", "TIMEOUT_RESET_FAULT", "TIMEOUT_SWITCH_OP_MODE"):
-                setattr(node, name, getattr(node, name) * slow * max(1, tpdo_every))
+                setattr(node, name, getattr(node, name) * slow)
             node.sdo.RESPONSE_TIMEOUT = 0.3 * slow
             self.net.add_node(node)
             self.nodes[n] = node
@@ -112,7 +119,7 @@ class Master402:
                 tpdo.clear()
                 for index in objects:
                     tpdo.add_variable(index)
-                tpdo.trans_type = self.tpdo_every
+                tpdo.trans_type = 1
                 tpdo.enabled = True
             for k in (3, 4):
                 node.tpdo[k].enabled = False
@@ -123,42 +130,57 @@ class Master402:
             for k in (1, 2):
                 node.tpdo[k].add_callback(self._recorder(samples))
 
-    @staticmethod
-    def _recorder(samples: Samples):
+    def _recorder(self, samples: Samples):
         def record(pdo) -> None:
-            t = time.monotonic()
+            k = self.k
             for var in pdo:
-                samples.add(var.index, t, var.raw)
+                samples.add(var.index, k, var.raw)
+            with self._lock:
+                self._received += 1
+                if self._received >= self._expected:
+                    self._all_in.set()
 
         return record
 
     def start(self) -> None:
-        """Heartbeat, NMT start, SYNC; RPDO1 streams the present position as the target."""
+        """Heartbeat (a periodic task), NMT start; the master's own cycles from here on."""
         self._hb_task = self.net.send_periodic(0x700 + MASTER_NODE, b"\x05", self.heartbeat_s)
         self.net.send_message(0x000, bytes([0x01, 0]))
-        self.net.sync.start(self.period_s)
+        self.hold = {n: node.sdo[0x6064].raw for n, node in self.nodes.items()}
         for node in self.nodes.values():
-            node.tpdo[1].wait_for_reception(timeout=2.0 * self.slow)
-            rpdo = node.rpdo[1]
-            rpdo[0x607A].raw = node.tpdo_values[0x6064]
-            rpdo[0x6040].raw = 0
-            rpdo.start(self.period_s)
+            node.rpdo[1][0x6040].raw = 0
 
-    def enable(self) -> None:
-        """Every axis to OPERATION ENABLED (canopen's own transition table)."""
-        for node in self.nodes.values():
-            node.rpdo[1][0x607A].raw = node.tpdo_values[0x6064]
-            node.rpdo[1].update()
-            node.state = OE
-        for node in self.nodes.values():
-            assert node.state == OE, (node.id, node.state)
+    def enable(self, max_cycles: int = 100) -> int:
+        """Walk every axis to OPERATION ENABLED with canopen's CiA 402 transition table, one
+        controlword per cycle (the target stays the present position); returns the cycles."""
+        table, indirect = State402.TRANSITIONTABLE, State402.next_state_indirect
+        for k in range(max_cycles):
+            assert self.cycle(k, self.hold), f"no TPDOs after SYNC {k}"
+            states = {n: node.state for n, node in self.nodes.items()}
+            if all(st == OE for st in states.values()):
+                return k + 1
+            for n, node in self.nodes.items():
+                st = states[n]
+                if st != OE:
+                    step = OE if (st, OE) in table else indirect(st)
+                    node.rpdo[1][0x6040].raw = table[(st, step)]
+        raise AssertionError(f"not enabled after {max_cycles} cycles: {states}")
 
-    def targets(self, counts: dict[int, int]) -> None:
-        """New CSP target positions (increments) for the next SYNCs."""
+    def cycle(self, k: int, counts: dict[int, int], wait_s: float = 1.0) -> bool:
+        """Cycle ``k``: every axis's RPDO1 (controlword, target position in increments), then
+        the SYNC that makes the drives latch them (CiA 301 synchronous RPDO); then wait (up to
+        ``wait_s`` × slow) for this SYNC's TPDOs, so each sample is tagged with its cycle
+        whatever the latency. Returns False when some TPDO did not come."""
         for n, c in counts.items():
             rpdo = self.nodes[n].rpdo[1]
             rpdo[0x607A].raw = int(c)
-            rpdo.update()
+            rpdo.transmit()
+        with self._lock:
+            self.k = k
+            self._received = 0
+            self._all_in.clear()
+        self.net.sync.transmit()
+        return self._all_in.wait(wait_s * self.slow)
 
     def stop_heartbeat(self) -> None:
         """The master goes silent on its heartbeat (SYNC and PDOs go on)."""
@@ -194,9 +216,9 @@ class AxisUnits:
         return cls(cpr * gear / (2 * math.pi), rated_nm * gear / 1000.0)
 
 
-def window_mean(samples: Samples, index: int, t0: float, t1: float) -> float:
-    """Mean of the samples of ``index`` received in [t0, t1] (wall s)."""
-    values = [v for t, v in samples.rows.get(index, []) if t0 <= t <= t1]
+def window_mean(samples: Samples, index: int, k0: int, k1: int) -> float:
+    """Mean of the samples of ``index`` answering the SYNCs of cycles k0..k1−1."""
+    values = [v for k, v in samples.rows.get(index, []) if k0 <= k < k1]
     assert values, f"no samples of 0x{index:04X} in the window"
     return sum(values) / len(values)
 
@@ -218,70 +240,83 @@ class ScenarioResult:
 def run_scenario(master: Master402, direction: dict[int, float],
                  speeds=(0.15, 0.3), hold_s=0.6, phase_s=0.8, ramp_s=0.2,
                  deadline_s=30.0) -> ScenarioResult:
-    """Drive the enabled axes through the scenario; positions in joint rad from ``home``."""
+    """Drive the enabled axes through the scenario, one :meth:`Master402.cycle` per period
+    (paced by the wall clock; a late cycle is not made up: the motion's time base is the
+    cycle count, as for a real master); positions in joint rad, ``direction`` ±1 per node."""
+    period = master.period_s
     units = {n: AxisUnits.read(node) for n, node in master.nodes.items()}
     start_counts = {n: node.tpdo_values[0x6064] for n, node in master.nodes.items()}
     q0 = {n: start_counts[n] / units[n].counts_per_rad for n in master.nodes}
-    t_start = time.monotonic()
-    while time.monotonic() - t_start < hold_s:
-        time.sleep(0.01)
-    t_hold = time.monotonic()
-    hold_q = {n: window_mean(master.samples[n], 0x6064, t_hold - hold_s / 2, t_hold)
-              / units[n].counts_per_rad for n in master.nodes}
-    hold_tau = {n: window_mean(master.samples[n], 0x6077, t_hold - hold_s / 2, t_hold)
-                * units[n].nm_per_permille for n in master.nodes}
-
-    # velocity profile: ramp to v1, hold, ramp to v2, hold (then go on at v2)
     v1, v2 = speeds
-    edges = [(ramp_s, 0.0, v1), (phase_s, v1, v1), (ramp_s, v1, v2), (phase_s, v2, v2)]
+    # (cycles, speed from, speed to): hold, ramp, v1, ramp, v2
+    plan = [(hold_s, 0.0, 0.0), (ramp_s, 0.0, v1), (phase_s, v1, v1), (ramp_s, v1, v2),
+            (phase_s, v2, v2)]
+    bounds = []
+    k = 0
+    for length, _, _ in plan:
+        n = round(length / period)
+        bounds.append((k, k + n))
+        k += n
+    total = k
 
-    def speed_at(t: float) -> float:
-        for length, a, b in edges:
-            if t < length:
-                return a + (b - a) * t / length
-            t -= length
+    def speed(k: int) -> float:
+        for (k0, k1), (_, a, b) in zip(bounds, plan, strict=True):
+            if k0 <= k < k1:
+                return a + (b - a) * (k - k0) / (k1 - k0)
         return v2
 
-    t0 = time.monotonic()
-    # the second half of each constant-speed phase (steady state)
-    windows = [(t0 + ramp_s + phase_s / 2, t0 + ramp_s + phase_s),
-               (t0 + 2 * ramp_s + 1.5 * phase_s, t0 + 2 * ramp_s + 2 * phase_s)]
-    # integrate the profile in small wall-clock steps, streaming the targets
     s = 0.0
-    last = t0
     stopped_hb = None
-    total = sum(e[0] for e in edges)
     emcy: dict[int, list[int]] = {}
+    t0 = time.monotonic()
     end = t0 + deadline_s
+    k = 0
     while True:
         now = time.monotonic()
         assert now < end, "scenario did not complete within its deadline"
-        s += speed_at(now - t0) * (now - last)
-        last = now
-        master.targets({n: round((q0[n] + direction[n] * s) * units[n].counts_per_rad)
-                        for n in master.nodes})
-        if stopped_hb is None and now - t0 > total:
-            master.stop_heartbeat()
-            stopped_hb = now
+        due = t0 + k * period
+        if due > now:
+            time.sleep(due - now)
+        s += speed(k) * period
+        master.cycle(k, {n: round((q0[n] + direction[n] * s) * units[n].counts_per_rad)
+                         for n in master.nodes})
+        k += 1
+        if stopped_hb is None and k >= total:
+            master.stop_heartbeat()  # SYNC and RPDOs go on: only the heartbeat is missing
+            stopped_hb = k
         if stopped_hb is not None:
             emcy = {n: [e.code for e in node.emcy.log] for n, node in master.nodes.items()}
             if all(0x8130 in codes for codes in emcy.values()) and all(
                 node.state == "FAULT" for node in master.nodes.values()
             ):
                 break
-        time.sleep(0.002)
-    # let the last TPDOs of the stopped axes come in
-    t_fault = time.monotonic()
-    while time.monotonic() - t_fault < 0.2 * master.slow:
-        time.sleep(0.01)
-    t_end = time.monotonic()
+        if time.monotonic() - t0 > k * period + 1.0:
+            t0 = time.monotonic() - k * period  # far behind: do not bunch cycles up
+    # a few more cycles: the last TPDOs of the stopped axes
+    k_stop = k
+    for _ in range(20):
+        master.cycle(k, {n: round((q0[n] + direction[n] * s) * units[n].counts_per_rad)
+                         for n in master.nodes})
+        k += 1
+        time.sleep(period)
+
+    def window(phase: int) -> tuple[int, int]:
+        k0, k1 = bounds[phase]
+        return (k0 + k1) // 2, k1  # the second half: steady state
+
+    hold = window(0)
+    hold_q = {n: window_mean(master.samples[n], 0x6064, *hold) / units[n].counts_per_rad
+              for n in master.nodes}
+    hold_tau = {n: window_mean(master.samples[n], 0x6077, *hold) * units[n].nm_per_permille
+                for n in master.nodes}
     spd, lag = [], []
-    for w0, w1 in windows:
-        spd.append({n: direction[n] * window_mean(master.samples[n], 0x606C, w0, w1)
+    for phase in (2, 4):
+        w = window(phase)
+        spd.append({n: direction[n] * window_mean(master.samples[n], 0x606C, *w)
                     / units[n].counts_per_rad for n in master.nodes})
-        lag.append({n: direction[n] * window_mean(master.samples[n], 0x60F4, w0, w1)
+        lag.append({n: direction[n] * window_mean(master.samples[n], 0x60F4, *w)
                     / units[n].counts_per_rad for n in master.nodes})
-    final_speed = {n: window_mean(master.samples[n], 0x606C, t_end - 0.1 * master.slow, t_end)
+    final_speed = {n: window_mean(master.samples[n], 0x606C, k_stop + 10, k)
                    / units[n].counts_per_rad for n in master.nodes}
     return ScenarioResult(units, hold_q, hold_tau, spd, lag, emcy,
                           {n: node.state for n, node in master.nodes.items()}, final_speed)

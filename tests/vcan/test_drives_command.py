@@ -9,8 +9,11 @@ and checks what it reads back against the robot model (not against the drives' c
 * then the master stops its heartbeat: every axis stops (fault reaction: quick-stop ramp,
   FAULT, brake), each reports EMCY 0x8130.
 
-Deadlines only bound a broken run; the figures asserted are the drives' own measurements,
-so a slow (emulated) host stretches the run without changing them.
+The master is cyclic like a real one: per period it sends every RPDO, then the SYNC, and
+tags the TPDOs that answer with the cycle number, so the motion's time base is the cycle
+count. Natively the drives run on the wall clock; in the emulated guest (~18x slower than real
+time) with ``--clock sync`` (one cycle period of plant per SYNC), so the physics is the same
+however slow the host. Deadlines only bound a broken run.
 """
 
 from __future__ import annotations
@@ -66,11 +69,14 @@ def drives_process(vcan0: str, artifacts: Path, tmp_path: Path):
     eds = tmp_path / "eds"
     cmd = [sys.executable, "-m", "vrc", "drives", "--robot", ROBOT, "--bus", f"socketcan:{vcan0}",
            "--eds-out", str(eds), "--trace", str(artifacts / "drives-trace.csv"),
-           "--can-log", str(artifacts / "drives-can.log"),
            # a Python master on a busy (or emulated) host keeps 4 ms only roughly
            "--sync-loss", "50" if GUEST else "10"]
-    if GUEST:  # emulated ~18x slower: the plant at 1 kHz keeps up with the wall clock
-        cmd += ["--inner-rate", "1000"]
+    if GUEST:
+        # emulated ~18x slower than real time: one cycle of plant per SYNC (--clock sync),
+        # and no bus log (its thread would take a third of the drives' time)
+        cmd += ["--clock", "sync"]
+    else:
+        cmd += ["--can-log", str(artifacts / "drives-can.log")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         _readline(proc, "vrc drives:", 60.0 * SLOW)
@@ -94,8 +100,7 @@ def test_canopen_master_operates_vrc_drives_on_vcan(drives_process, vcan0, artif
     files = {n: eds / f"{ROBOT}_node{n}.eds" for n in NODES}
     assert all(f.is_file() for f in files.values())
     master = Master402("socketcan", vcan0, NODES, files, period_s=0.004,
-                       tpdo_every=5 if GUEST else 1, slow=SLOW,
-                       consumer_ms=300 if not GUEST else 1000)
+                       slow=SLOW, consumer_ms=300)
     robot = load_robot(ROBOT)
     mid = (robot.q_min + robot.q_max) / 2
     direction = {n: (1.0 if robot.home[n - 1] < mid[n - 1] else -1.0) for n in NODES}
@@ -104,8 +109,8 @@ def test_canopen_master_operates_vrc_drives_on_vcan(drives_process, vcan0, artif
         master.configure()
         master.start()
         master.enable()
-        result = run_scenario(master, direction, hold_s=0.6 * (3 if GUEST else 1),
-                              phase_s=0.8 * (3 if GUEST else 1), deadline_s=60.0 * SLOW)
+        result = run_scenario(master, direction, hold_s=1.0, phase_s=0.8,
+                              deadline_s=60.0 * SLOW)
     finally:
         master.close()
     proc.send_signal(signal.SIGTERM)
