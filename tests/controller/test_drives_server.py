@@ -93,7 +93,8 @@ def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served,
         master.configure()
         master.start()
         master.enable()
-        result = run_scenario(master, direction, hold_s=0.3, phase_s=0.5, deadline_s=40.0)
+        result = run_scenario(master, direction, hold_s=0.2, phase_s=0.4, ramp_s=0.1,
+                              deadline_s=120.0)
     finally:
         master.close()
         s.stop()

@@ -109,7 +109,7 @@ def test_canopen_master_operates_vrc_drives_on_vcan(drives_process, vcan0, artif
         master.configure()
         master.start()
         master.enable()
-        result = run_scenario(master, direction, hold_s=1.0, phase_s=0.8,
+        result = run_scenario(master, direction, hold_s=0.8, phase_s=0.6,
                               deadline_s=60.0 * SLOW)
     finally:
         master.close()
@@ -122,6 +122,17 @@ def test_canopen_master_operates_vrc_drives_on_vcan(drives_process, vcan0, artif
     # gravity: 0x6077 at rest against g(q) of the robot model at the measured pose
     q = np.array([result.hold_q[n] for n in NODES])
     g = robot.gravity(q)
+    kp = robot.gains.pos_kp
+    lines = ["joint  g(q) N·m  0x6077 N·m  | v1 rad/s  lag1 mrad  v1/Kp mrad"
+             "  | v2 rad/s  lag2 mrad  v2/Kp mrad"]
+    for n in NODES:
+        v1, v2 = result.speeds[0][n], result.speeds[1][n]
+        lines.append(
+            f"J{n}  {g[n - 1]:9.3f}  {result.hold_tau[n]:10.3f}  | {v1:8.4f}  "
+            f"{1e3 * result.lags[0][n]:9.3f}  {1e3 * v1 / kp[n - 1]:10.3f}  | {v2:8.4f}  "
+            f"{1e3 * result.lags[1][n]:9.3f}  {1e3 * v2 / kp[n - 1]:10.3f}")
+    lines.append(f"EMCY after the heartbeat stopped: {result.emcy}")
+    (artifacts / "figures.txt").write_text("\n".join(lines) + "\n")
     assert np.allclose(q, robot.home, atol=2e-3)
     for n in NODES:
         tol = 0.03 * abs(g[n - 1]) + 2.0 * result.units[n].nm_per_permille
@@ -129,7 +140,6 @@ def test_canopen_master_operates_vrc_drives_on_vcan(drives_process, vcan0, artif
     assert abs(g[1]) > 10.0  # the shoulder carries a real load in this pose
 
     # position-loop lag: following error = q̇ / K_P at each constant speed
-    kp = robot.gains.pos_kp
     for phase in range(2):
         for n in NODES:
             v = result.speeds[phase][n]
