@@ -22,7 +22,13 @@ from pathlib import Path
 import can
 import canopen
 import pytest
-from vrc.controller.drive_server import DriveServer, ServeOptions, parse_injection, plot_session
+from vrc.controller.drive_server import (
+    ClockMode,
+    DriveServer,
+    ServeOptions,
+    parse_injection,
+    plot_session,
+)
 from vrc.controller.model import load_robot
 from vrc.controller.trace import read_trace
 
@@ -80,9 +86,10 @@ def wait_until(predicate, what: str, deadline_s: float = 20.0) -> None:
 
 
 def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served, tmp_path):
-    # 1 kHz plant: the cheapest that runs beside the master in one process on a busy host
+    # one cycle of plant per SYNC: the figures do not depend on how busy the host is (the
+    # wall-clock pacing is exercised by the tests below)
     trace = tmp_path / "trace.csv"
-    s = served(inner_rate_hz=1000.0, trace=trace)
+    s = served(clock=ClockMode.SYNC, trace=trace)
     master = Master402("virtual", s.channel, NODES, s.eds, slow=5.0, consumer_ms=300)
     s.start()
     robot = load_robot("puma560")
@@ -98,9 +105,13 @@ def test_canopen_master_enables_moves_and_the_drives_watch_its_heartbeat(served,
     finally:
         master.close()
         s.stop()
+    kp = robot.gains.pos_kp
     for n in NODES:
-        assert result.speeds[0][n] > 0.02 and result.speeds[1][n] > result.speeds[0][n]
-        assert result.lags[0][n] > 0  # behind the demand, in the direction of motion
+        assert result.speeds[0][n] == pytest.approx(0.15, rel=0.05)  # the commanded speeds
+        assert result.speeds[1][n] == pytest.approx(0.30, rel=0.05)
+        for phase in (0, 1):  # behind the demand by q̇ / K_P
+            v = result.speeds[phase][n]
+            assert result.lags[phase][n] == pytest.approx(v / kp[n - 1], rel=0.1)
         assert 0x8130 in result.emcy[n]  # heartbeat of the master lost
         assert result.final_states[n] == "FAULT"
         assert abs(result.final_speed[n]) < 1e-3  # stopped, brake closed
