@@ -38,7 +38,7 @@ from vrc.controller.live import parse_bus
 from vrc.controller.model.euler import matrix_to_zyz
 from vrc.controller.sim import axis_params
 from vrc.controller.trace import TraceRow, TraceWriter
-from vrc.drives import DriveSystem
+from vrc.drives import DriveError, DriveSystem
 from vrc.drives.cia402 import EmcyCode, NmtState, State402
 from vrc.drives.eds import write_eds
 from vrc.drives.node import DYNAMIC
@@ -225,6 +225,8 @@ class DriveServer:
             raise UsageError(f"--payload must be ≥ 0 kg, got {options.payload_kg}")
         if not options.inner_rate_hz > 0:
             raise UsageError(f"--inner-rate must be positive, got {options.inner_rate_hz}")
+        if not options.sync_loss_periods > 1:
+            raise UsageError(f"--sync-loss must be > 1 period, got {options.sync_loss_periods}")
         try:
             self.kind, self.channel = parse_bus(options.bus)
         except ValueError as exc:
@@ -238,8 +240,6 @@ class DriveServer:
             self.bus, self.params, dynamics=plant, q0=np.array(robot.home, float),
             node_ids=self.node_ids, inner_rate_hz=options.inner_rate_hz,
         )
-        if not options.sync_loss_periods > 1:
-            raise UsageError(f"--sync-loss must be > 1 period, got {options.sync_loss_periods}")
         self.system.sync_watch.factor = options.sync_loss_periods
         self.system.auto_advance = options.clock is ClockMode.SYNC
         self._last_sync = -1.0  # wall s of the last SYNC handled
@@ -280,8 +280,14 @@ class DriveServer:
     # ------------------------------------------------------------------ frames
 
     def _on_frame(self, msg: can.Message) -> None:
-        """Hand the frame to the drives; note SYNCs (statistics, trace row)."""
-        self.system.on_message(msg)
+        """Hand the frame to the drives; note SYNCs (statistics, trace row). Whatever a
+        master sends, the drives go on serving: a frame they cannot handle is an event line."""
+        try:
+            self.system.on_message(msg)
+        except DriveError as exc:
+            self._event(f"frame {msg.arbitration_id:03X}#{bytes(msg.data).hex().upper()} "
+                        f"not handled: {exc}")
+            return
         if msg.arbitration_id == self._sync_cob and not msg.is_error_frame:
             self._last_sync = time.perf_counter()
             self._sync.add(self._last_sync)

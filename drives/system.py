@@ -240,8 +240,8 @@ class DriveSystem:
             after(key[0], key[1])
 
     def _on_sync(self, msg: can.Message) -> None:
-        if self.auto_advance:
-            self.advance(self.interpolation_period())
+        if self.auto_advance:  # whole inner steps, whatever period the master configured
+            self.advance(max(1, round(self.interpolation_period() / self.h)) * self.h)
         self.sync_watch.seen(self.nodes, self.time)
         apply = self._apply_rpdo
         for node in self.nodes:

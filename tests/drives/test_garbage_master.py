@@ -114,3 +114,14 @@ def test_an_overlong_rpdo_is_used_a_short_one_dropped(drives):
     master.send(0x201, bytes.fromhex("060000000000000000"))
     master.sync()
     assert node.state.name == "READY_TO_SWITCH_ON"
+
+
+def test_a_cycle_period_that_is_no_multiple_of_the_inner_step(rig):
+    # 0x1006 = 4100 µs with a 0.25 ms inner step: a SYNC-driven drive advances whole steps
+    system, master = rig([axis()], DecoupledArm([1.0]), auto_advance=True)
+    system.power_on()
+    master.write(1, 0x1006, 0, 4100, "I")
+    master.nmt(0x01)
+    for _ in range(3):
+        assert [m.arbitration_id for m in master.sync()] == [0x181]
+    assert system.time == pytest.approx(3 * 0.004)  # round(4.1 ms / 0.25 ms) = 16 steps
