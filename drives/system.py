@@ -24,6 +24,7 @@ from vrc.drives.motor import OFF, RUN_CSP, STOP, ServoLoops
 from vrc.drives.node import _SUPPORTED, DriveNode
 from vrc.drives.pdo import Pdo
 from vrc.drives.plant import ArmDynamics, Plant
+from vrc.drives.supervision import SyncWatch, rpdo_length_error, rpdo_length_ok
 from vrc.drives.timing import FrameSpec
 
 _OP = NmtState.OPERATIONAL
@@ -92,6 +93,7 @@ class DriveSystem:
         self._dispatch: dict[int, list] = {}
         self._event_tpdos = False
         self._notifier: can.Notifier | None = None
+        self.sync_watch = SyncWatch()  # SYNC-loss supervision of the master
         self.nodes = [
             DriveNode(self, i, nid, p, can_fd)
             for i, (nid, p) in enumerate(zip(ids, params, strict=True))
@@ -205,9 +207,12 @@ class DriveSystem:
         def handle(msg: can.Message) -> None:
             if not node.alive or node.nmt_state is not _OP:
                 return
-            if len(msg.data) < pdo.length:
-                node.send_emcy(int(EmcyCode.PDO_LENGTH), 0x10)
-                return
+            size = len(msg.data)
+            if size != pdo.length:
+                if rpdo_length_error(node, pdo, size):
+                    return
+            elif node.rpdo_length_errors:
+                rpdo_length_ok(node, pdo)
             values = pdo.packer.unpack_from(msg.data)
             if pdo.synchronous:
                 pdo.pending = values
@@ -235,8 +240,9 @@ class DriveSystem:
             after(key[0], key[1])
 
     def _on_sync(self, msg: can.Message) -> None:
-        if self.auto_advance:
-            self.advance(self.interpolation_period())
+        if self.auto_advance:  # whole inner steps, whatever period the master configured
+            self.advance(max(1, round(self.interpolation_period() / self.h)) * self.h)
+        self.sync_watch.seen(self.nodes, self.time)
         apply = self._apply_rpdo
         for node in self.nodes:
             if node.nmt_state is _OP and node.alive:
@@ -386,6 +392,7 @@ class DriveSystem:
                     # standstill, or the ramp cannot be followed (no torque): brake anyway
                     nodes[i].stop_complete()
         now = self.time
+        self.sync_watch.check(nodes, now)
         for node in nodes:
             if node.alive and (node.hb_period > 0 or node.consumers):
                 node.check_heartbeats(now)

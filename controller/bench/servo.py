@@ -19,7 +19,7 @@ TARGETS = {"computed-torque": 20.0, "decentralized": 20.0}
 def run(quick: bool = False) -> BenchReport:
     """Measure every law; ``quick`` runs each once on a shorter stretch (smoke test)."""
     from vrc.controller.model import load_robot
-    from vrc.controller.servo import ControlLaw, CycloidTrajectory
+    from vrc.controller.servo import JOINT_LAWS, CycloidTrajectory
     from vrc.controller.sim import ServoSim, reference_scenario
 
     robot = load_robot("puma560")
@@ -29,7 +29,7 @@ def run(quick: bool = False) -> BenchReport:
                                       reference.period / 4, dwell=0.0)
     repeats = 1 if quick else 3
     rows = []
-    for law in ControlLaw:
+    for law in JOINT_LAWS:
         factors, compute = [], []
         for _ in range(repeats):
             sim = ServoSim(robot, law)
@@ -47,6 +47,69 @@ def run(quick: bool = False) -> BenchReport:
                              "us"))
         rows.append(BenchRow(f"{law.value} controller cycle p99", float(np.percentile(c_us, 99)),
                              "us"))
+    rows += _task_laws(robot, repeats, quick)
     notes = ("lock-step, full PDO exchange, 6 drives + plant at 4 kHz; real-time factor = "
              "simulated s / wall s (median of runs); controller cycle = decode + law + encode")
     return BenchReport("servo", tuple(rows), notes)
+
+
+def _task_laws(robot: object, repeats: int, quick: bool) -> list[BenchRow]:
+    """Seed 000's laws on their reference scenarios (controller.task_scenarios): the Cartesian
+    law on the planned MOVE LINEAR, the hybrid law on the grinding pass (contact in the plant)."""
+    from vrc.controller import task_scenarios as ts
+    from vrc.controller.contact import PenaltyContact
+    from vrc.controller.model import load_robot
+    from vrc.controller.model.fivebar import FiveBarPlant
+    from vrc.controller.servo import ControlLaw
+    from vrc.controller.sim import ServoSim
+
+    line, _, _ = ts.line_reference(robot)
+    grind, cell, _ = ts.grinding_case(robot)
+    if quick:  # the first 0.2 s of each (smoke test)
+        line, grind = _Head(line, 0.2), _Head(grind, 0.2)
+    fivebar = load_robot("fivebar")
+    five = ts.fivebar_reference(fivebar)
+    if quick:
+        five = _Head(five, 0.2)
+    cases = (("cartesian", ControlLaw.CARTESIAN, line, None),
+             ("hybrid", ControlLaw.HYBRID, grind, cell),
+             ("parallel", ControlLaw.PARALLEL, five, None))
+    rows = []
+    for name, law, reference, c in cases:
+        factors, compute = [], []
+        for _ in range(repeats):
+            world = PenaltyContact(robot, c.contact_surface) if c is not None else None
+            if law is ControlLaw.PARALLEL:
+                plant = FiveBarPlant(fivebar, fivebar.home, 1.0 / 4000.0)
+                sim = ServoSim(fivebar, law, plant=plant)
+            else:
+                sim = ServoSim(robot, law, cell=c, world=world)
+            try:
+                result = sim.run(reference, extra_s=0.0 if quick else 0.2)
+            finally:
+                sim.close()
+            factors.append(result.realtime_factor)
+            compute.append(result.compute_s)
+        c_us = np.concatenate(compute) * 1e6
+        what = "five-bar" if law is ControlLaw.PARALLEL else "puma560"
+        rows.append(BenchRow(f"{name} real-time factor (1 ms FD, {what})",
+                             float(np.median(factors)),
+                             "x", None, Better.HIGHER))
+        rows.append(BenchRow(f"{name} controller cycle p50", float(np.percentile(c_us, 50)),
+                             "us"))
+        rows.append(BenchRow(f"{name} controller cycle p99", float(np.percentile(c_us, 99)),
+                             "us"))
+    return rows
+
+
+class _Head:
+    """The first ``duration`` s of a reference."""
+
+    def __init__(self, reference: object, duration: float) -> None:
+        self.reference, self.duration = reference, duration
+
+    def sample(self, t: float):
+        return self.reference.sample(t)
+
+    def sample_many(self, t):
+        return self.reference.sample_many(t)
