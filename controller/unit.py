@@ -17,6 +17,7 @@ emergency stop. Everything runs on the virtual clock; ``--realtime`` only paces 
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import math
 import sys
@@ -586,6 +587,11 @@ class ControlUnit:
             try:
                 self.drives_on()
                 self.start_program()
+                if opts.realtime or self._paced or self.devices is not None:
+                    # what is loaded now lives for the whole run: keep it out of the garbage
+                    # collector's full passes, which otherwise pause a paced run for 100 ms+
+                    gc.collect()
+                    gc.freeze()
                 while True:
                     self.step_cycle()
                     if progress is not None:
