@@ -153,6 +153,9 @@ class ServoSim:
     servo: ServoLaw | None = None
     #: called for every frame on the bus from the first boot-up on (e.g. a ``can.Logger``)
     listeners: list = field(default_factory=list)
+    #: drive loops and plant in compiled code (None: when numba is installed; False: the
+    #: pure-Python reference)
+    compiled: bool | None = None
 
     def __post_init__(self) -> None:
         self.law = ControlLaw.parse(self.law) if isinstance(self.law, str) else self.law
@@ -192,7 +195,7 @@ class ServoSim:
         n = self.robot.dof
         self.system = DriveSystem(
             drive_bus, self.params, dynamics=self.plant, q0=np.asarray(q0, float),
-            inner_rate_hz=self.inner_rate_hz, can_fd=self.profile.fd,
+            inner_rate_hz=self.inner_rate_hz, can_fd=self.profile.fd, compiled=self.compiled,
         )
         config = MasterConfig(
             node_ids=tuple(range(1, n + 1)),

@@ -6,8 +6,13 @@ limits → first-order torque lag (exact discretization exp(−h/T)). CSV feeds 
 directly; CST feeds the torque command. Quick stop and fault reaction ramp the velocity
 reference to zero at the quick-stop deceleration.
 
-Why plain Python floats and lists rather than NumPy: for n = 6 joints a NumPy version of this
-step measured 14 µs (about 40 ufunc calls of ~0.4 µs on tiny arrays), the scalar loop 3.9 µs.
+Two implementations of one step: :meth:`ServoLoops.step` in plain Python is the reference (and
+the path when numba is missing); :func:`vrc.drives.kernel.drive_step` is the compiled twin the
+simulator runs (a whole bus period per call with the plant, :func:`vrc.drives.kernel.run_period`).
+Storage serves both: set-points and limits, written by the drive nodes a few times per bus cycle,
+are Python lists (packed into one array per period, :meth:`ServoLoops.setpoints`); the loop
+state that every inner step updates lives in one (N_ST, n) array ``st`` whose rows are exposed
+as attributes (``enc``, ``p_dem``, ``tau_m``, …), so the kernel updates it in place.
 """
 
 from __future__ import annotations
@@ -15,22 +20,27 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+from vrc.drives import kernel
 from vrc.drives.axis import AxisParams
 from vrc.drives.cia402 import OpMode
+from vrc.drives.kernel import OFF, RUN_CSP, RUN_CST, RUN_CSV, STOP  # per-axis loop code
 
 CSP, CSV, CST = int(OpMode.CSP), int(OpMode.CSV), int(OpMode.CST)
-# per-axis loop code
-OFF, RUN_CSP, RUN_CSV, RUN_CST, STOP = 0, 1, 2, 3, 4
+__all__ = ["CSP", "CST", "CSV", "OFF", "RUN_CSP", "RUN_CST", "RUN_CSV", "STOP", "ServoLoops"]
 
 
 class ServoLoops:
-    """State and parameters of the n axes' inner loops (lists of length n, motor side).
+    """State and parameters of the n axes' inner loops (length-n lists or array rows, motor side).
 
     Set-points (written by the drive nodes): ``p_prev``/``p_target`` [increments],
     ``v_target``/``v_off`` [motor rad/s], ``t_target``/``t_off`` [motor N·m]; limits
     ``lim_pos``/``lim_neg`` [motor N·m, ≥ 0]; ``mode`` (0x6061 value), ``active`` (following
     set-points: OPERATION ENABLED), ``stopping`` (quick stop / fault reaction ramp), ``powered``
     (torque produced, brake open). Call :meth:`reconfigure` after changing the last four.
+    Loop state (rows of ``st``, see :mod:`vrc.drives.kernel`): ``enc`` [increments], ``p_dem``,
+    ``tau_m``/``tau_cmd`` [motor N·m], ``out`` [joint N·m], ``integ``, ``saturated``, ``t_since``,
+    ``fe_timer``, ``fe_tripped``, ``stop_ref``.
     """
 
     def __init__(self, params: Sequence[AxisParams], h: float) -> None:
@@ -55,6 +65,11 @@ class ServoLoops:
         def z(value: float = 0.0) -> list:
             return [value] * n
 
+        self.prm = np.array([getattr(self, name) for name in kernel.PRM_NAMES], dtype=float)
+        self.st = np.zeros((kernel.N_ST, n))
+        for row, name in enumerate(kernel.ST_NAMES):
+            setattr(self, name, self.st[row])  # a view: writes land in ``st``
+
         self.mode = z(0)
         self.active = z(False)
         self.stopping = z(False)
@@ -65,25 +80,14 @@ class ServoLoops:
         self.v_off = z()
         self.t_target = z()
         self.t_off = z()
-        self.t_since = z()
         self.t_ip = z(0.004)
         self.lim_pos = list(self.peak)
         self.lim_neg = list(self.peak)
-        self.integ = z()
-        self.tau_m = z()
-        self.tau_cmd = z()
-        self.stop_ref = z()
-        self.p_dem = z()
-        self.enc = z()
-        self.saturated = z(False)
         self.pos_lo = z(-math.inf)  # software position limits, increments
         self.pos_hi = z(math.inf)
         self.fe_window = z(math.inf)  # increments
         self.fe_timeout = z(0.01)  # s
-        self.fe_timer = z()
-        self.fe_tripped = z(False)
         self.code = z(OFF)
-        self.out = z()  # joint torque of the last step
         self.all_cst = False
         self.any_powered = False
         self.reconfigure()
@@ -103,6 +107,18 @@ class ServoLoops:
         self.code = codes
         self.all_cst = all(c == RUN_CST for c in codes)
         self.any_powered = any(c != OFF for c in codes)
+        self.locked = np.array([c == OFF for c in codes])  # brake closed (n,) bool
+        self.any_locked = bool(self.locked.any())
+
+    def setpoints(self) -> np.ndarray:
+        """The set-points and limits as one (N_SP, n) array, rows ``kernel.SP_*`` (a copy)."""
+        return np.array([getattr(self, name) for name in kernel.SP_NAMES], dtype=float)
+
+    def step_compiled(self, q: np.ndarray, qd: np.ndarray, sp: np.ndarray) -> np.ndarray:
+        """:meth:`step` in compiled code for set-points ``sp`` (:meth:`setpoints`): the joint
+        torques (n,) N·m (a copy)."""
+        kernel.drive_step(self.h, sp, self.prm, self.st, q, qd)
+        return self.out.copy()
 
     def latch(self, i: int) -> None:
         """Start a new interpolation interval of axis ``i`` from where the demand is now."""

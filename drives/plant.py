@@ -5,6 +5,16 @@ perturbed or carrying a payload). Joints whose holding brake is closed are ideal
 velocity is zero and the free joints move under the constrained dynamics
 M_FF q̈_F = τ_F − b_F (b = τ − M·FD(q, q̇, τ) is the bias: Coriolis, gravity, friction).
 Integration: semi-implicit (symplectic) Euler, q̇ += h q̈, q += h q̇.
+
+Two paths with the same arithmetic: :meth:`Plant.run_free` in Python over
+``dynamics.forward_dynamics`` (the reference, and the path for any arm that does not describe
+itself as a :class:`~vrc.drives.chain.SerialChain`, or when a state-dependent external force
+model is attached), and :meth:`Plant.run_compiled`, one call of the compiled kernel per bus
+period (:mod:`vrc.drives.kernel`).
+
+External generalised forces: a constant joint torque (:meth:`Plant.set_external_torque`) is
+part of both paths; a model ``external_force(q, q̇) -> (n,) N·m`` (contact forces, …) set with
+:meth:`Plant.set_external_force` is evaluated every inner step on the Python path.
 """
 
 from __future__ import annotations
@@ -13,7 +23,11 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
+from vrc.drives import kernel
+from vrc.drives.chain import SerialChain
 from vrc.drives.errors import ConfigurationError
+
+ExternalForce = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 class ArmDynamics(Protocol):
@@ -31,6 +45,9 @@ class ArmDynamics(Protocol):
         """Joint-space inertia (n, n) [kg·m²] incl. rotor inertia."""
         ...
 
+    # Optional: ``serial_chain() -> SerialChain | None`` — the same dynamics as plain arrays, which
+    # lets the plant run compiled (checked with getattr, so simple test arms need not have it).
+
 
 class Plant:
     """Joint state (q, q̇) of the arm and its integrator.
@@ -41,7 +58,7 @@ class Plant:
     def __init__(
         self, dynamics: ArmDynamics, q0: np.ndarray, h: float, qd0: np.ndarray | None = None
     ) -> None:
-        self.dynamics = dynamics
+        self.dynamics = dynamics  # property: also derives the compiled form
         self.q = np.array(q0, dtype=float)
         if self.q.ndim != 1:
             raise ConfigurationError(f"q0 must be a vector, got shape {self.q.shape}")
@@ -51,6 +68,42 @@ class Plant:
         self.h = h
         self.tau_ext = np.zeros(self.n)
         self._ext = False
+        self.external_force: ExternalForce | None = None
+
+    @property
+    def dynamics(self) -> ArmDynamics:
+        """The true arm (replace it to change the payload)."""
+        return self._dynamics
+
+    @dynamics.setter
+    def dynamics(self, dynamics: ArmDynamics) -> None:
+        self._dynamics = dynamics
+        describe = getattr(dynamics, "serial_chain", None)
+        chain = describe() if describe is not None else None
+        self.chain: SerialChain | None = chain if isinstance(chain, SerialChain) else None
+
+    @property
+    def compiled(self) -> bool:
+        """:meth:`run_compiled` can run: numba present, the arm a serial chain, no force model."""
+        return kernel.AVAILABLE and self.chain is not None and self.external_force is None
+
+    def set_external_force(self, model: ExternalForce | None) -> None:
+        """A generalised force model ``model(q, q̇) -> (n,)`` N·m (joint side) added every
+        inner step from now on (None removes it); the plant then integrates in Python."""
+        self.external_force = model
+
+    def run_compiled(self, n: int, h: float, sp: np.ndarray, prm: np.ndarray,
+                     st: np.ndarray) -> np.ndarray:
+        """``n`` steps with every brake open, drives and plant in one compiled call
+        (:func:`vrc.drives.kernel.run_period`; ``sp``, ``prm``, ``st`` the drives' loop arrays,
+        ``st`` updated in place). Returns the last joint torques (n,) N·m."""
+        c = self.chain
+        q, qd, qdd = self.q.copy(), self.qd.copy(), self.qdd.copy()
+        tau = kernel.run_period(n, h, sp, prm, st, q, qd, qdd, self.tau_ext, c.rot, c.pos,
+                                c.inertia, c.armature, c.gravity, c.viscous, c.coulomb_mean,
+                                c.coulomb_half, 1.0 / c.smoothing)
+        self.q, self.qd, self.qdd = q, qd, qdd
+        return tau
 
     def set_external_torque(self, tau: np.ndarray) -> None:
         """A joint-side disturbance torque (n,) [N·m] added from now on."""
@@ -67,11 +120,15 @@ class Plant:
         h = self.h
         q, qd, qdd = self.q, self.qd, self.qdd
         ext = self.tau_ext if self._ext else None
+        force = self.external_force
         array = np.array
         tau = None
         for _ in range(n):
             tau = array(torque(q.tolist(), qd.tolist()))
-            qdd = fd(q, qd, tau if ext is None else tau + ext)
+            total = tau if ext is None else tau + ext
+            if force is not None:
+                total = total + force(q, qd)
+            qdd = fd(q, qd, total)
             qd = qd + h * qdd
             q = q + h * qd
         self.q, self.qd, self.qdd = q, qd, qdd
@@ -85,6 +142,8 @@ class Plant:
             return
         if self._ext:
             tau = tau + self.tau_ext
+        if self.external_force is not None:
+            tau = tau + self.external_force(self.q, self.qd)
         h = self.h
         if any_locked:
             qd = np.where(locked, 0.0, self.qd)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import can
 import numpy as np
+from vrc.drives import kernel
 from vrc.drives.axis import AxisParams, Scaling
 from vrc.drives.bus import LockstepBus
 from vrc.drives.cia402 import (
@@ -53,7 +54,9 @@ class DriveSystem:
     ``params``: one :class:`AxisParams` per joint; ``dynamics``: the true arm
     (:class:`~drives.plant.ArmDynamics`); ``q0`` (n,) initial joint rad; ``node_ids`` default
     1..n; ``inner_rate_hz``: drive loops and plant integration; ``can_fd``: FD PDOs;
-    ``auto_advance``: on every SYNC first advance by the interpolation period (threaded buses).
+    ``auto_advance``: on every SYNC first advance by the interpolation period (threaded buses);
+    ``compiled``: run the inner loops and the plant in compiled code where they can (default:
+    when numba is installed; False = the pure-Python reference throughout).
     """
 
     def __init__(
@@ -67,6 +70,7 @@ class DriveSystem:
         can_fd: bool = False,
         auto_advance: bool = False,
         qd0: np.ndarray | None = None,
+        compiled: bool | None = None,
     ) -> None:
         params = list(params)
         if not params:
@@ -85,6 +89,10 @@ class DriveSystem:
         if self.plant.n != len(params):
             raise ConfigurationError(f"q0 has {self.plant.n} joints, params {len(params)}")
         self.auto_advance = auto_advance
+        self.compiled = kernel.AVAILABLE if compiled is None else bool(compiled) and \
+            kernel.AVAILABLE
+        if self.compiled:
+            kernel.warm_up()
         self.time = 0.0
         self._steps = 0
         self.tau_joint = np.zeros(len(params))
@@ -277,13 +285,13 @@ class DriveSystem:
         """Update, for every node, the computed objects its valid TPDOs map (SYNC path)."""
         lp = self.loops
         qd = self.plant.qd.tolist()
-        pos, kc = lp.enc, lp.kc
+        pos, kc = lp.enc.tolist(), lp.kc
         for node in self.nodes:
             i = node.i
             v = node.values
             need = node.tpdo_needs
             v[(0x6041, 0)] = node.statusword()
-            p = pos[i]
+            p = int(pos[i])  # the loop state is float64 (integral-valued increments)
             v[(0x6064, 0)] = p
             if need:  # anything beyond statusword and position actual
                 k = 1000.0 / node.rated
@@ -304,7 +312,7 @@ class DriveSystem:
         lp = self.loops
         i = node.i
         vel = round(float(self.plant.qd[i]) * lp.kc[i])
-        self._fill(node, lp.enc[i], vel, lp.tau_m[i], lp.tau_cmd[i], lp.p_dem[i], lp.mode[i])
+        self._fill(node, int(lp.enc[i]), vel, lp.tau_m[i], lp.tau_cmd[i], lp.p_dem[i], lp.mode[i])
 
     @staticmethod
     def _fill(node: DriveNode, pos: int, vel: int, tau: float, dem: float, pdem: float, mode: int):
@@ -338,25 +346,37 @@ class DriveSystem:
             )
         lp = self.loops
         plant = self.plant
-        step = lp.step
-        pstep = plant.step
-        locked = np.array([c == OFF for c in lp.code])
-        all_locked = bool(locked.all())
-        any_locked = bool(locked.any())
-        tau = self.tau_joint
-        if not any_locked:
-            tau = plant.run_free(n, step)  # the hot path: every brake open
-        else:
-            array = np.array
-            for _ in range(n):
-                tau = array(step(plant.q.tolist(), plant.qd.tolist()))
-                pstep(tau, locked, all_locked, any_locked)
+        locked = lp.locked
+        any_locked = lp.any_locked
+        if self.compiled:
+            sp = lp.setpoints()
+            if not any_locked and plant.compiled:  # the hot path: one compiled call per period
+                tau = plant.run_compiled(n, self.h, sp, lp.prm, lp.st)
+            else:  # compiled loops, plant in Python (brakes closed, external force model)
+
+                def step(q: list, qd: list) -> np.ndarray:
+                    return lp.step_compiled(np.array(q), np.array(qd), sp)
+
+                tau = self._run_python(n, step, locked, any_locked)
+        else:  # the pure-Python reference
+            tau = self._run_python(n, lp.step, locked, any_locked)
         self.tau_joint = tau
         self._steps += n
         self.time = self._steps * self.h
         if self.hub is not None:
             self.hub.time = self.time
         self._supervise()
+
+    def _run_python(self, n: int, step, locked: np.ndarray, any_locked: bool) -> np.ndarray:
+        plant = self.plant
+        if not any_locked:
+            return plant.run_free(n, step)
+        all_locked = bool(locked.all())
+        tau = self.tau_joint
+        for _ in range(n):
+            tau = np.array(step(plant.q.tolist(), plant.qd.tolist()))
+            plant.step(tau, locked, all_locked, any_locked)
+        return tau
 
     def _supervise(self) -> None:
         lp = self.loops

@@ -22,6 +22,7 @@ from vrc.controller.model.dh import build_model
 from vrc.controller.model.euler import zyz_to_matrix
 from vrc.controller.model.ik import IkSolver
 from vrc.controller.model.spec import RobotSpec
+from vrc.drives.chain import SerialChain
 
 __all__ = ["Gains", "Robot"]
 
@@ -214,6 +215,25 @@ class Robot:
         """Joint accelerations q̈ (n,) rad/s² under joint torques tau (n,), consistent with
         :meth:`inverse_dynamics` (rotor inertia and friction included)."""
         return pin.aba(self.model, self.data, q, qd, tau - self.friction(qd))
+
+    def serial_chain(self) -> SerialChain | None:
+        """The dynamics of :meth:`forward_dynamics` as plain arrays for the compiled plant
+        (:class:`vrc.drives.chain.SerialChain`), or None if the model is not a chain of
+        revolute-Z joints (the plant then calls :meth:`forward_dynamics`)."""
+        model = self.model
+        n = self.dof
+        if model.nq != n or any(model.joints[i].shortname() != "JointModelRZ"
+                                or model.parents[i] != i - 1 for i in range(1, n + 1)):
+            return None
+        placements = [model.jointPlacements[i] for i in range(1, n + 1)]
+        return SerialChain(
+            rot=np.array([m.rotation for m in placements]),
+            pos=np.array([m.translation for m in placements]),
+            inertia=np.array([model.inertias[i].matrix() for i in range(1, n + 1)]),
+            armature=np.array(model.armature, dtype=float),
+            gravity=np.array(model.gravity.linear, dtype=float),
+            viscous=self._visc_joint, coulomb_mean=self._coul_mean,
+            coulomb_half=self._coul_half, smoothing=COULOMB_SMOOTHING)
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """½ q̇ᵀ B(q) q̇ (J), rotor inertia included."""

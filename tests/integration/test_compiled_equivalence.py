@@ -1,0 +1,188 @@
+"""The compiled servo hot path (drives/kernel.py) against its pure-Python reference.
+
+* the drive loops alone: both implementations get the same plant states and the same set-point
+  changes through every mode (CSP, CSV, CST, quick-stop ramp, off), saturation and a tripped
+  following error; their states agree exactly;
+* the whole lock-step stack for every law and the fault paths (following error, drive fault with
+  its stop ramp, a silent node whose brake closes): the compiled and the reference run see the
+  same plant states to 1e-9 rad;
+* the compiled articulated-body algorithm against Pinocchio's ``aba`` to 1e-10 on every state
+  those runs visit, and on random states of every built-in robot with and without payload.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from vrc.controller.model import load_robot
+from vrc.controller.servo import ControlLaw, CycloidTrajectory
+from vrc.controller.sim import ServoSim, axis_params, reference_scenario
+from vrc.drives import kernel
+from vrc.drives.cia402 import EmcyCode
+from vrc.drives.motor import OFF, RUN_CSP, RUN_CST, RUN_CSV, STOP, ServoLoops
+
+pytestmark = pytest.mark.skipif(not kernel.AVAILABLE, reason="numba not installed")
+
+
+@pytest.fixture(scope="module")
+def puma():
+    return load_robot("puma560")
+
+
+@pytest.fixture(scope="module")
+def short_reference(puma):
+    full = reference_scenario(puma, 0.7)
+    return CycloidTrajectory(full.start, full.distance / 6, full.period / 6, dwell=0.0)
+
+
+def test_drive_loops_agree_in_every_mode(puma):
+    rng = np.random.default_rng(7)
+    params = axis_params(puma)
+    ref, comp = ServoLoops(params, 2.5e-4), ServoLoops(params, 2.5e-4)
+    n = puma.dof
+    for lp in (ref, comp):  # what the node sets from 0x6065 / 0x6066: a tight window
+        lp.fe_window[:] = [3000.0] * n
+        lp.fe_timeout[:] = [0.002] * n
+    seen_codes, tripped, saturated = set(), False, False
+    for k in range(4000):
+        if k % 200 == 0:  # a new mode pattern: each axis in a random mode
+            codes = rng.choice([OFF, RUN_CSP, RUN_CSV, RUN_CST, STOP], n)
+            for lp in (ref, comp):
+                lp.code = [int(c) for c in codes]
+            seen_codes.update(int(c) for c in codes)
+            stop_ref = rng.uniform(-200, 200, n)
+            for lp in (ref, comp):
+                lp.stop_ref[:] = stop_ref
+        if k % 16 == 0:  # new set-points once per bus cycle, as the RPDOs bring them
+            target = rng.uniform(-2e4, 2e4, n)
+            v, t = rng.uniform(-50, 50, n), rng.uniform(-3, 3, n)
+            for lp in (ref, comp):
+                for i in range(n):
+                    lp.latch(i)
+                    lp.p_target[i] = float(target[i])
+                    lp.v_target[i], lp.t_target[i] = float(v[i]), float(t[i])
+                    lp.v_off[i], lp.t_off[i] = 0.1 * float(v[i]), 0.1 * float(t[i])
+                    lp.t_ip[i] = 0.004
+        q = rng.uniform(-0.5, 0.5, n)
+        qd = rng.uniform(-1, 1, n)
+        out_ref = np.array(ref.step(q.tolist(), qd.tolist()))
+        out_comp = comp.step_compiled(q, qd, comp.setpoints())
+        assert np.array_equal(out_ref, out_comp), k
+        assert np.array_equal(ref.st, comp.st), k
+        tripped |= bool(ref.fe_tripped.any())
+        ref.fe_tripped[:] = comp.fe_tripped[:] = 0.0  # as the supervision clears it
+        saturated |= bool(ref.saturated.any())
+    assert seen_codes == {OFF, RUN_CSP, RUN_CSV, RUN_CST, STOP}
+    assert tripped and saturated  # the supervision and the limits were exercised
+
+
+def _run(puma, law, reference, compiled, on_cycle=None, plant=None, **kw):
+    sim = ServoSim(puma, law, plant=plant, compiled=compiled, **kw)
+    states = []
+
+    def record(s, k, t):
+        states.append((s.system.q, s.system.qd, np.array(s.system.tau_joint)))
+        if on_cycle is not None:
+            on_cycle(s, k, t)
+
+    try:
+        run = sim.run(reference, extra_s=0.1, on_cycle=record, stop_after_fault_s=0.3)
+    finally:
+        sim.close()
+    return run, states, sim
+
+
+def _assert_same(puma, a, b):
+    run_a, states_a, _ = a
+    run_b, states_b, _ = b
+    assert len(states_a) == len(states_b)
+    qa = np.array([s[0] for s in states_a])
+    qb = np.array([s[0] for s in states_b])
+    assert np.abs(qa - qb).max() <= 1e-9
+    assert np.abs(run_a.q - run_b.q).max() <= 1e-9
+    assert [f.kind for f in run_a.faults] == [f.kind for f in run_b.faults]
+
+
+def _check_aba(robot, states):
+    worst = 0.0
+    chain = robot.serial_chain()
+    for q, qd, tau in states:
+        a = kernel.aba(q, qd, tau, chain.rot, chain.pos, chain.inertia, chain.armature,
+                       chain.gravity)
+        b = pin.aba(robot.model, robot.data, q, qd, tau)
+        worst = max(worst, float(np.abs(a - b).max()))
+    assert worst <= 1e-10
+
+
+@pytest.mark.parametrize("law", list(ControlLaw))
+def test_every_law_runs_the_same_compiled_and_in_python(puma, short_reference, law):
+    compiled = _run(puma, law, short_reference, True)
+    reference = _run(puma, law, short_reference, False)
+    _assert_same(puma, compiled, reference)
+    assert compiled[0].stats.max_all < 0.1  # it tracked (not two identical failures)
+    _check_aba(puma, compiled[1])
+
+
+def _following_error(sim, k, t):
+    if k == 20:
+        sim.system.set_external_torque(np.array([0, 400.0, 0, 0, 0, 0]))
+
+
+def _drive_fault(sim, k, t):
+    if k == 20:
+        sim.system.inject_fault(2, EmcyCode.MOTOR_TEMPERATURE)
+
+
+def _silent_node(sim, k, t):
+    if k == 20:
+        sim.system.kill_node(4)
+
+
+_CASES = [(ControlLaw.DECENTRALIZED, _following_error)] + [  # the drive supervises it in CSP
+    (law, fault) for law in (ControlLaw.DECENTRALIZED, ControlLaw.COMPUTED_TORQUE)
+    for fault in (_drive_fault, _silent_node)]
+
+
+@pytest.mark.parametrize(("law", "fault"), _CASES,
+                         ids=[f"{law.value}-{fault.__name__[1:]}" for law, fault in _CASES])
+def test_fault_paths_run_the_same_compiled_and_in_python(puma, short_reference, law, fault):
+    kw = {"master_overrides": {"following_error_window": 0.01}}
+    compiled = _run(puma, law, short_reference, True, fault, **kw)
+    reference = _run(puma, law, short_reference, False, fault, **kw)
+    assert compiled[0].faults  # the fault happened
+    _assert_same(puma, compiled, reference)
+
+
+def test_a_payload_runs_the_same_compiled_and_in_python(puma, short_reference):
+    heavy = puma.with_payload(2.0, (0.0, 0.0, 0.05))
+    compiled = _run(puma, ControlLaw.DECENTRALIZED, short_reference, True, plant=heavy)
+    reference = _run(puma, ControlLaw.DECENTRALIZED, short_reference, False, plant=heavy)
+    _assert_same(puma, compiled, reference)
+    _check_aba(heavy, compiled[1])
+
+
+@pytest.mark.parametrize("name", ["planar2r", "puma560", "industrial6"])
+def test_compiled_aba_matches_pinocchio_on_random_states(name):
+    rng = np.random.default_rng(3)
+    base = load_robot(name)
+    for robot in (base, base.with_payload(3.0, (0.01, -0.02, 0.04))):
+        n = robot.dof
+        states = [(rng.uniform(-3, 3, n), rng.uniform(-4, 4, n), rng.uniform(-80, 80, n))
+                  for _ in range(100)]
+        _check_aba(robot, states)
+
+
+def test_a_state_dependent_force_model_takes_the_python_path(puma, short_reference):
+    """An external force model (e.g. contact) disables the compiled plant, not the physics."""
+    sim = ServoSim(puma, ControlLaw.DECENTRALIZED)
+    sim.start(short_reference.sample(0.0).q)
+    try:
+        assert sim.system.plant.compiled
+        sim.system.plant.set_external_force(lambda q, qd: -5.0 * qd)
+        assert not sim.system.plant.compiled
+        before = sim.system.time
+        sim.system.advance(0.004)
+        assert sim.system.time > before
+    finally:
+        sim.close()
