@@ -7,6 +7,7 @@ encoder resolution, limits) are not in the EDS; each node sets them at power-on 
 
 from __future__ import annotations
 
+import copy
 import functools
 import sys
 from dataclasses import dataclass, field
@@ -344,10 +345,52 @@ def render_eds() -> str:
     return "\n".join(out)
 
 
+@functools.lru_cache(maxsize=1)
+def _parsed() -> canopen.ObjectDictionary:
+    # The EDS is parsed once per process (~20 ms each, 12 times per run before: 6 drives and
+    # the master's 6 remote nodes); node ids differ only in the $NODEID-relative defaults.
+    return canopen.import_od(str(EDS_PATH), _BASE_ID)
+
+
+_BASE_ID = 1
+
+
 @functools.lru_cache(maxsize=128)
 def load_od(node_id: int) -> canopen.ObjectDictionary:
-    """The shipped EDS parsed by ``canopen.import_od`` for ``node_id`` (cached; do not mutate)."""
-    return canopen.import_od(str(EDS_PATH), node_id)
+    """The shipped EDS as ``canopen.import_od`` gives it for ``node_id`` (cached; do not mutate):
+    the one parsed dictionary with its $NODEID-relative defaults (COB-IDs) re-based on
+    ``node_id``; every other object is shared between the node ids."""
+    base = _parsed()
+    if node_id == _BASE_ID:
+        return base
+    od = copy.copy(base)
+    od.indices, od.names = dict(base.indices), dict(base.names)
+    shift = node_id - _BASE_ID
+    for index, obj in base.indices.items():
+        subs = getattr(obj, "subindices", None)
+        if subs is None:  # a plain variable
+            if obj.relative:
+                var = _rebased(obj, shift, od)
+                od.indices[index] = od.names[obj.name] = var
+            continue
+        if not any(v.relative for v in subs.values()):
+            continue
+        rec = copy.copy(obj)
+        rec.subindices, rec.names = dict(subs), dict(obj.names)
+        rec.parent = od
+        for sub, v in subs.items():
+            new = _rebased(v, shift, rec) if v.relative else copy.copy(v)
+            new.parent = rec
+            rec.subindices[sub] = rec.names[v.name] = new
+        od.indices[index] = od.names[obj.name] = rec
+    return od
+
+
+def _rebased(var, shift: int, parent):
+    new = copy.copy(var)
+    new.default = var.default + shift
+    new.parent = parent
+    return new
 
 
 def main() -> int:

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 class _Uninit:
@@ -46,6 +45,8 @@ class Position:
 
     def matrix(self) -> np.ndarray:
         """The (4, 4) homogeneous transform, translation in mm: R = Rz(a)·Ry(e)·Rz(r)."""
+        from scipy.spatial.transform import Rotation  # lazy: scipy costs `vrc check` 0.4 s
+
         t = np.eye(4)
         t[:3, :3] = Rotation.from_euler("ZYZ", [self.a, self.e, self.r], degrees=True).as_matrix()
         t[:3, 3] = (self.x, self.y, self.z)
@@ -62,6 +63,8 @@ class Position:
                 math.atan2(-rot[0, 1], -rot[0, 0]))
             angles = (a, e, 0.0)
         else:
+            from scipy.spatial.transform import Rotation
+
             angles = tuple(Rotation.from_matrix(rot).as_euler("ZYZ", degrees=True))
         return Position(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), *map(float, angles), cnfg)
 

@@ -10,11 +10,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from vrc.interpreter.api import check_source, read_source
-from vrc.interpreter.errors import Diagnostic, PdlError, Severity, render
-from vrc.interpreter.runtime import Runtime
-from vrc.interpreter.varfile import load_varfile
+if TYPE_CHECKING:
+    from vrc.interpreter.errors import Diagnostic
 
 HELP = "parse and check PDL2 programs (file:line:col: error|warning: message)"
 
@@ -28,6 +27,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> int:
+    # imported here, not at the top: `vrc --help` and the other commands do not need them
+    from vrc.interpreter.api import check_source, read_source
+    from vrc.interpreter.errors import Severity, render
+
     # Programs checked together know each other (EXPORTED FROM / ACTIVATE between them).
     known = frozenset(Path(f).stem for f in args.files)
     errors = 0
@@ -77,6 +80,10 @@ class _NoIo:
 
 def _check_varfile(program, path: Path) -> Diagnostic | None:
     """The first problem of variable file ``path`` for ``program``, or None."""
+    from vrc.interpreter.errors import PdlError
+    from vrc.interpreter.runtime import Runtime
+    from vrc.interpreter.varfile import load_varfile
+
     rt = Runtime(_NoArm(), _NoIo())
     try:
         rt.load(program)

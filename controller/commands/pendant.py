@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vrc.controller.servo import ControlLaw
+from vrc.controller.commands.choices import LAWS
 
 HELP = "virtual teach pendant: jog, teach, run, hold, I/O, typed PDL2 statements, lead-through"
 
@@ -14,8 +14,8 @@ HELP = "virtual teach pendant: jog, teach, run, hold, I/O, typed PDL2 statements
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="puma560")
     parser.add_argument("--program", type=Path, metavar="FILE.pdl")
-    parser.add_argument("--control", default="decentralized",
-                        choices=[law.value for law in ControlLaw])
+    parser.add_argument("--control", default="decentralized", choices=LAWS, metavar="LAW",
+                        help="servo law: %(choices)s")
     parser.add_argument("--io", type=Path, metavar="FILE", help="I/O scenario")
     parser.add_argument("--no-drives", action="store_true", help="start with the drives off")
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
-
 HELP = "list the built-in robots (DOF, reach, payload, source), or validate robot files"
 
 
@@ -17,6 +15,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> int:
+    from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
+
     rows = []
     for name in args.files or builtin_names():
         robot = load_robot(name)

@@ -7,8 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from vrc.controller.commands.choices import LAWS
 from vrc.controller.errors import UsageError
-from vrc.controller.servo import ControlLaw
 
 HELP = "run a PDL2 program end to end (interpreter, planner, servo, CANopen drives, plant)"
 
@@ -17,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("program", type=Path, metavar="PROGRAM.pdl")
     parser.add_argument("--robot", default="puma560", help="built-in robot or .toml file")
     parser.add_argument("--control", default="decentralized",
-                        choices=[law.value for law in ControlLaw], help="servo law")
+                        choices=LAWS, metavar="LAW", help="servo law: %(choices)s")
     parser.add_argument("--vars", type=Path, metavar="FILE",
                         help="variable file (default: PROGRAM.var beside the program)")
     parser.add_argument("--io", type=Path, metavar="FILE",

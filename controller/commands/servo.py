@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from vrc.controller.commands.choices import LAWS
 from vrc.controller.errors import UsageError
-from vrc.controller.servo import ControlLaw, ServoError
 
 HELP = "servo-law tracking errors on the emulated drive bus (RMS / max joint error per law)"
 
@@ -20,8 +20,8 @@ HELP = "servo-law tracking errors on the emulated drive bus (RMS / max joint err
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="puma560", help="robot name or TOML file")
     parser.add_argument(
-        "--control", action="append", choices=[law.value for law in ControlLaw],
-        help="law(s) to run (repeatable; default all four)",
+        "--control", action="append", choices=LAWS, metavar="LAW",
+        help="law(s) to run, repeatable (default all): %(choices)s",
     )
     parser.add_argument("--fraction", type=float, default=0.7,
                         help="fraction of the velocity/acceleration limits (default 0.7)")
@@ -32,6 +32,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def execute(args: argparse.Namespace) -> int:
     from vrc.controller.model import load_robot
+    from vrc.controller.servo import ControlLaw, ServoError
     from vrc.controller.sim import ServoSim, reference_scenario
 
     if not 0.0 < args.fraction <= 1.0:

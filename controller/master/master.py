@@ -56,7 +56,7 @@ from vrc.drives.cia402 import (
     cob_tpdo,
     decode_state,
 )
-from vrc.drives.eds import EDS_PATH
+from vrc.drives.eds import load_od
 
 
 class MasterState(Enum):
@@ -197,7 +197,7 @@ class CanopenMaster:
         self.network = canopen.Network(bus)
         self.nodes: dict[int, canopen.RemoteNode] = {}
         for node in config.node_ids:
-            remote = canopen.RemoteNode(node, str(EDS_PATH))
+            remote = canopen.RemoteNode(node, load_od(node))  # the EDS parsed once per process
             remote.sdo.RESPONSE_TIMEOUT = 0.3
             self.network.add_node(remote)
             self.nodes[node] = remote

@@ -12,9 +12,17 @@ sub-packages, each kept in its own top-level folder of the repository and mapped
 ``python -m vrc`` runs the command line.
 """
 
-from importlib import metadata as _metadata
 
-try:
-    __version__ = _metadata.version("vrc")
-except _metadata.PackageNotFoundError:  # running from a tree that was never installed
-    __version__ = "0+unknown"
+
+def __getattr__(name: str) -> str:
+    # ``__version__`` on first use: importlib.metadata costs every `vrc` start tens of ms
+    if name != "__version__":
+        raise AttributeError(f"module 'vrc' has no attribute {name!r}")
+    from importlib import metadata
+
+    try:
+        version = metadata.version("vrc")
+    except metadata.PackageNotFoundError:  # running from a tree that was never installed
+        version = "0+unknown"
+    globals()["__version__"] = version
+    return version

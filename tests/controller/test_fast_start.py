@@ -1,0 +1,81 @@
+"""Fast start: `vrc --help` and `vrc check` import neither Pinocchio, canopen, matplotlib, numba
+nor the drives, and a run parses the EDS once per process (not once per node and side)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import canopen
+import pytest
+from vrc.drives import eds
+
+HEAVY = ("pinocchio", "canopen", "matplotlib", "numba", "vrc.drives", "scipy")
+
+PROBE = """
+import contextlib, io, json, sys
+from vrc.controller.cli import main
+out = io.StringIO()
+with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+    try:
+        code = main(sys.argv[1:])
+    except SystemExit as exc:
+        code = exc.code
+print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
+"""
+
+
+def _imported(*argv: str) -> tuple[int, set[str]]:
+    proc = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True, text=True,
+                          check=True, timeout=120)
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result["code"], set(result["modules"])
+
+
+@pytest.mark.parametrize("argv", [("--help",), ("check", "{program}")], ids=["help", "check"])
+def test_help_and_check_do_not_import_the_servo_stack(tmp_path, argv):
+    program = tmp_path / "six.pdl"
+    program.write_text("PROGRAM six\nVAR n : INTEGER\nBEGIN\n  n := 1\n  n := n + 1\nEND six\n")
+    code, modules = _imported(*(a.format(program=program) for a in argv))
+    assert code == 0
+    assert "vrc.interpreter.parser" in modules or argv == ("--help",)
+    loaded = sorted(m for m in modules if m.split(".")[0] in HEAVY or m.startswith("vrc.drives"))
+    assert loaded == []
+
+
+def test_the_shared_dictionary_equals_canopens_own_parse_for_every_node_id():
+    def dump(od):
+        return {(o.index, v.subindex): (v.name, v.default, v.data_type, v.access_type, v.min,
+                                        v.max, v.pdo_mappable, v.relative)
+                for o in od.values()
+                for v in (o.values() if hasattr(o, "subindices") else [o])}
+
+    for node_id in (1, 2, 6, 64, 127):
+        assert dump(eds.load_od(node_id)) == dump(canopen.import_od(str(eds.EDS_PATH), node_id))
+
+
+def test_a_run_parses_the_eds_once(monkeypatch):
+    import canopen.node.base
+    from vrc.controller.model import load_robot
+    from vrc.controller.servo import ControlLaw
+    from vrc.controller.sim import ServoSim
+
+    calls = []
+    real = canopen.import_od
+
+    def counting(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(canopen, "import_od", counting)  # the drives' EDS loader
+    monkeypatch.setattr(canopen.node.base, "import_od", counting)  # canopen's RemoteNode
+    eds._parsed.cache_clear()
+    eds.load_od.cache_clear()
+    robot = load_robot("puma560")
+    sim = ServoSim(robot, ControlLaw.DECENTRALIZED)
+    try:
+        sim.start(robot.home)
+    finally:
+        sim.close()
+    assert len(calls) == 1
