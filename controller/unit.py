@@ -117,6 +117,7 @@ class RunOptions:
     blocked_after: float = 10.0  # s without any possible progress → blocked
     inject: tuple[Injection, ...] = ()
     bus: str = "lockstep"  # or "virtual[:NAME]", "socketcan:CHANNEL" (threaded, real time)
+    fidelity: str = "full"  # or "ideal": a perfect servo (controller/ideal.py), no bus or drives
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,7 @@ class RunSummary:
     moves: int
     io_changes: int
     trace_rows: int = 0
+    fidelity: str = "full"
 
     def to_json(self) -> str:
         """One JSON object."""
@@ -153,8 +155,9 @@ class RunSummary:
 
     def to_text(self) -> str:
         """The human-readable summary."""
+        control = "ideal (perfect servo)" if self.fidelity == "ideal" else self.control
         lines = [
-            f"program {self.program} on {self.robot}, control {self.control}: "
+            f"program {self.program} on {self.robot}, control {control}: "
             f"{self.status} (exit {self.exit_code})",
         ]
         if self.message:
@@ -207,6 +210,14 @@ class ControlUnit:
             self.law = ControlLaw.parse(options.control)
         except ValueError as exc:
             raise UsageError(f"--control: {exc}") from None
+        if options.fidelity not in ("full", "ideal"):
+            raise UsageError(f"--fidelity: full or ideal, got {options.fidelity!r}")
+        if options.fidelity == "ideal":
+            for given, what in ((options.bus != "lockstep", "--bus"),
+                                (options.can_log is not None, "--can-log"),
+                                (bool(options.inject), "--inject")):
+                if given:
+                    raise UsageError(f"{what} needs the bus and drives: not with --fidelity ideal")
         if not 1.0 <= options.override <= 100.0:
             raise UsageError(f"--override: must be within 1..100 %, got {options.override:g}")
         self.scenario = load_scenario(options.io_file) if options.io_file else IoScenario()
@@ -247,7 +258,13 @@ class ControlUnit:
 
     # -- building -------------------------------------------------------------------------------
     def _make_servo(self):
-        """The servo layer on the configured bus: lock-step (default) or a live interface."""
+        """The servo layer on the configured bus: lock-step (default) or a live interface, or
+        the perfect servo of ``--fidelity ideal`` (one cycle per interpolation tick)."""
+        if self.options.fidelity == "ideal":
+            from vrc.controller.ideal import IdealServo
+
+            return IdealServo(self.robot, plant=self.plant,
+                              cycle_s=1.0 / self.options.interpolation_hz)
         if self.options.bus == "lockstep":
             return ServoSim(self.robot, self.law, plant=self.plant)
         from vrc.controller.live import LiveServo, parse_bus
@@ -601,6 +618,7 @@ class ControlUnit:
             bus_load_percent=round(load, 2), bus_cycle_ms=self.cycle_s * 1e3,
             moves=len(self.arm.requests), io_changes=len(self.io.changes),
             trace_rows=self._trace.rows if self._trace is not None else 0,
+            fidelity=self.options.fidelity,
         )
 
 

@@ -35,6 +35,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="bus traffic log: .log (candump), .asc or .blf")
     parser.add_argument("--bus", default="lockstep", metavar="lockstep|virtual|socketcan:CH",
                         help="CAN interface (default lockstep: deterministic, in-process)")
+    parser.add_argument("--fidelity", choices=("full", "ideal"), default="full",
+                        help="full: servo, CANopen drives and plant (default); ideal: a perfect "
+                             "servo (the arm is where the plan says), for cycle-time studies")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.add_argument("--inject", action="append", default=[], type=_injection,
                         metavar="KIND:NODE@S",
@@ -141,6 +144,7 @@ def execute(args: argparse.Namespace) -> int:
         io_file=_companion(program, args.io, ".io.toml"),
         cycles=args.cycles, until=args.until, override=args.override, realtime=args.realtime,
         trace=trace, can_log=args.can_log, inject=tuple(args.inject), bus=args.bus,
+        fidelity=args.fidelity,
     )
     out = sys.stderr if args.json else sys.stdout
 

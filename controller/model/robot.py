@@ -22,7 +22,6 @@ from vrc.controller.model.dh import build_model
 from vrc.controller.model.euler import zyz_to_matrix
 from vrc.controller.model.ik import IkSolver
 from vrc.controller.model.spec import RobotSpec
-from vrc.drives.chain import SerialChain
 
 __all__ = ["Gains", "Robot"]
 
@@ -216,10 +215,12 @@ class Robot:
         :meth:`inverse_dynamics` (rotor inertia and friction included)."""
         return pin.aba(self.model, self.data, q, qd, tau - self.friction(qd))
 
-    def serial_chain(self) -> SerialChain | None:
+    def serial_chain(self):
         """The dynamics of :meth:`forward_dynamics` as plain arrays for the compiled plant
         (:class:`vrc.drives.chain.SerialChain`), or None if the model is not a chain of
         revolute-Z joints (the plant then calls :meth:`forward_dynamics`)."""
+        from vrc.drives.chain import SerialChain  # here: loading a robot needs no drives
+
         model = self.model
         n = self.dof
         if model.nq != n or any(model.joints[i].shortname() != "JointModelRZ"
