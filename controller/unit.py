@@ -118,6 +118,7 @@ class RunOptions:
     inject: tuple[Injection, ...] = ()
     bus: str = "lockstep"  # or "virtual[:NAME]", "socketcan:CHANNEL" (threaded, real time)
     fidelity: str = "full"  # or "ideal": a perfect servo (controller/ideal.py), no bus or drives
+    statement_cost_us: float = 20.0  # controller interpreter time per statement (interpreter_time)
 
 
 @dataclass(frozen=True)
@@ -218,6 +219,9 @@ class ControlUnit:
                                 (bool(options.inject), "--inject")):
                 if given:
                     raise UsageError(f"{what} needs the bus and drives: not with --fidelity ideal")
+        if not options.statement_cost_us > 0:
+            raise UsageError(
+                f"--statement-cost: must be positive, got {options.statement_cost_us:g}")
         if not 1.0 <= options.override <= 100.0:
             raise UsageError(f"--override: must be within 1..100 %, got {options.override:g}")
         self.scenario = load_scenario(options.io_file) if options.io_file else IoScenario()
@@ -356,7 +360,7 @@ class ControlUnit:
         from vrc.interpreter.parser import parse
         from vrc.interpreter.runtime import Runtime
 
-        self.runtime = Runtime(self.arm, self.io)
+        self.runtime = Runtime(self.arm, self.io, budget=self._statement_budget())
         self.runtime.on_write = self._on_write
         self.runtime.on_cycle = self._on_cycle
         self.runtime.load(parse("PROGRAM pendant\nBEGIN\nEND pendant\n", "<pendant>"))
@@ -368,6 +372,13 @@ class ControlUnit:
 
         self.runtime, self.program_name, self.sources = load_program(
             program, vars_file, self.arm, self.io, self._on_write, self._on_cycle)
+        self.runtime.budget = self._statement_budget()
+
+    def _statement_budget(self) -> int:
+        """Loop iterations per interpolation tick, from the interpreter's statement cost."""
+        from vrc.controller.interpreter_time import statement_budget
+
+        return statement_budget(self._tick_s, self.options.statement_cost_us * 1e-6)
 
     def start_program(self) -> None:
         """Activate the loaded program."""

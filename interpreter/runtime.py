@@ -79,6 +79,7 @@ class ProgramRun:
         """
         rt = self.rt
         self.step_taken = False
+        rt.slice_left = budget  # one slice per step, however often the program waits in it
         while self.stack:
             entry = self.stack[-1]
             wait = entry[1]
@@ -87,7 +88,6 @@ class ProgramRun:
                     return
                 entry[1] = None
                 self.step_taken = True
-            rt.slice_left = budget
             try:
                 entry[1] = next(entry[0])
             except StopIteration:
@@ -106,7 +106,13 @@ _SLICE = _SLICE_YIELD  # the predicate yielded when a time slice is used up (alw
 
 
 class Runtime:
-    """Runs loaded PDL2 programs against an arm port and an I/O port on a virtual clock."""
+    """Runs loaded PDL2 programs against an arm port and an I/O port on a virtual clock.
+
+    ``budget``: loop iterations (every back edge of WHILE, FOR, REPEAT, CYCLE, GOTO) that all
+    running programs together may execute per :meth:`step`, shared equally; a program that uses
+    up its part resumes at the next step. The control unit sets it from the controller's
+    interpreter speed (``controller/interpreter_time.py``).
+    """
 
     def __init__(self, arm: ArmPort, io: IoPort, *, seed: int = 0, budget: int = 100_000):
         self.arm = arm
@@ -213,13 +219,18 @@ class Runtime:
         self.now = now
         self._pulses()
         failed: PdlRuntimeError | None = None
-        for run in list(self.running.values()):
-            if run.done:
+        runs = [run for run in self.running.values() if not run.done]
+        # The interpreter's time per step is shared: each running program gets its part of
+        # the budget (loop iterations per step, see ``budget``), so a busy program cannot
+        # slow the step down however many programs poll.
+        share = max(1, self.budget // max(1, sum(not r.paused for r in runs)))
+        for run in runs:
+            if run.done:  # ended by another program during this step
                 continue
             try:
                 self._scan(run)
                 if not run.paused:
-                    run.run(self.budget)
+                    run.run(share)
             except PdlRuntimeError as exc:
                 run.done = True
                 run.error = exc

@@ -38,6 +38,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fidelity", choices=("full", "ideal"), default="full",
                         help="full: servo, CANopen drives and plant (default); ideal: a perfect "
                              "servo (the arm is where the plan says), for cycle-time studies")
+    parser.add_argument("--statement-cost", type=_positive_float, default=20.0, metavar="US",
+                        help="controller interpreter time per PDL2 statement in µs: a busy "
+                             "loop runs tick/cost iterations per 10 ms tick (default 20)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.add_argument("--inject", action="append", default=[], type=_injection,
                         metavar="KIND:NODE@S",
@@ -144,7 +147,7 @@ def execute(args: argparse.Namespace) -> int:
         io_file=_companion(program, args.io, ".io.toml"),
         cycles=args.cycles, until=args.until, override=args.override, realtime=args.realtime,
         trace=trace, can_log=args.can_log, inject=tuple(args.inject), bus=args.bus,
-        fidelity=args.fidelity,
+        fidelity=args.fidelity, statement_cost_us=args.statement_cost,
     )
     out = sys.stderr if args.json else sys.stdout
 
