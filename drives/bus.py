@@ -6,6 +6,12 @@ same :class:`can.Message` object to all of them (no per-receiver copies; receive
 it). Frames sent from inside a delivery (a drive answering a SYNC or an SDO request) are queued and
 delivered in order after the current one, so the order of events is exact and reproducible.
 
+Frames the emulation itself produces (drives, the lock-step master) travel as
+:class:`LockstepFrame`, a six-field record with the attributes of :class:`can.Message` that
+receivers read; a real python-can ``Message`` is built from it only where one is seen: for
+listeners (a ``can.Logger``, a user's tap) and for buses read with ``recv``. That saves building
+a ``Message`` (about fifteen attributes and their checks) for each of the ~13 frames per cycle.
+
 Time is virtual: the hub's ``time`` is set by whoever owns the clock (``DriveSystem.advance``).
 With a timing model configured, each frame is stamped with the moment its last bit leaves the
 bus, frames being serialised back to back, and each SYNC-to-SYNC cycle's busy time is recorded.
@@ -24,6 +30,48 @@ from vrc.drives.cia402 import COB_SYNC
 from vrc.drives.timing import BusTiming, FrameSpec, frame_bits, frame_time
 
 Listener = Callable[[can.Message], Any]
+
+
+class LockstepFrame:
+    """A CAN frame on a lock-step channel: what receivers read of a :class:`can.Message`
+    (``arbitration_id``, ``data``, ``timestamp`` s, ``is_fd``, ``bitrate_switch``,
+    ``is_extended_id``, ``dlc``); :meth:`to_message` builds the python-can object."""
+
+    __slots__ = ("arbitration_id", "bitrate_switch", "data", "is_extended_id", "is_fd",
+                 "timestamp")
+    is_error_frame = False
+    is_remote_frame = False
+    is_rx = True
+    channel = None
+
+    def __init__(self, arbitration_id: int, data: bytes, is_fd: bool = False,
+                 is_extended_id: bool = False, timestamp: float = 0.0) -> None:
+        self.arbitration_id = arbitration_id
+        self.data = data
+        self.is_fd = is_fd
+        self.bitrate_switch = is_fd
+        self.is_extended_id = is_extended_id
+        self.timestamp = timestamp
+
+    @property
+    def dlc(self) -> int:
+        """Payload length in bytes (as python-can reports it)."""
+        return len(self.data)
+
+    def to_message(self) -> can.Message:
+        """The same frame as a python-can message."""
+        return can.Message(arbitration_id=self.arbitration_id, data=self.data,
+                           is_extended_id=self.is_extended_id, is_fd=self.is_fd,
+                           bitrate_switch=self.bitrate_switch, timestamp=self.timestamp,
+                           check=False)
+
+    def __repr__(self) -> str:
+        return f"LockstepFrame(0x{self.arbitration_id:03X}, {bytes(self.data).hex()})"
+
+
+def as_message(msg: can.Message | LockstepFrame) -> can.Message:
+    """``msg`` as a python-can message (converted if it is a :class:`LockstepFrame`)."""
+    return msg.to_message() if type(msg) is LockstepFrame else msg
 
 
 @dataclass(frozen=True)
@@ -122,8 +170,10 @@ class LockstepChannel:
                     for bus in self.buses:
                         if bus is not src or bus.receive_own_messages:
                             bus._deliver(frame)
-                    for listener in self.listeners:
-                        listener(frame)
+                    if self.listeners:
+                        seen = as_message(frame)
+                        for listener in self.listeners:
+                            listener(seen)
             finally:
                 self._dispatching = False
 
@@ -190,7 +240,7 @@ class LockstepBus(can.BusABC):
             if self._filters is None or self._matches_filters(msg):
                 self._callback(msg)
             return
-        self._queue.append(msg)
+        self._queue.append(as_message(msg))
         if self._waiting:
             with self._cond:
                 self._cond.notify_all()
@@ -200,6 +250,12 @@ class LockstepBus(can.BusABC):
         if self._is_shutdown:
             raise can.CanOperationError("bus is shut down")
         self.hub.submit(msg, self)
+
+    def send_frame(self, cob_id: int, data: bytes, fd: bool = False) -> None:
+        """Send a frame built without a python-can message (see :class:`LockstepFrame`)."""
+        if self._is_shutdown:
+            raise can.CanOperationError("bus is shut down")
+        self.hub.submit(LockstepFrame(cob_id, data, fd, cob_id > 0x7FF), self)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         queue = self._queue

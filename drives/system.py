@@ -100,6 +100,7 @@ class DriveSystem:
         self._dispatch: dict[int, list] = {}
         self._event_tpdos = False
         self._notifier: can.Notifier | None = None
+        self._lockstep = isinstance(bus, LockstepBus)
         self.nodes = [
             DriveNode(self, i, nid, p, can_fd)
             for i, (nid, p) in enumerate(zip(ids, params, strict=True))
@@ -175,6 +176,9 @@ class DriveSystem:
     def send(self, cob_id: int, data: bytes, node: DriveNode, fd: bool = False) -> None:
         """Transmit a frame on behalf of ``node`` (nothing if the node is dead)."""
         if not node.alive or self._silent_boot:
+            return
+        if self._lockstep:  # no python-can Message unless someone looks (drives/bus.py)
+            self.bus.send_frame(cob_id, data, fd)
             return
         self.bus.send(
             can.Message(

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
-# The issue's targets: computed torque at 1 kHz on CAN FD, decentralized at 4 ms / 4 kHz loops.
-TARGETS = {"computed-torque": 20.0, "decentralized": 20.0}
+# The issue's targets (issue 12): computed torque at 1 kHz on CAN FD, decentralized at 4 ms / 4 kHz.
+TARGETS = {"computed-torque": 20.0, "decentralized": 40.0}
 
 
 def run(quick: bool = False) -> BenchReport:
@@ -47,6 +47,55 @@ def run(quick: bool = False) -> BenchReport:
                              "us"))
         rows.append(BenchRow(f"{law.value} controller cycle p99", float(np.percentile(c_us, 99)),
                              "us"))
+    rows.extend(_period_cost(robot, 50 if quick else 400))
     notes = ("lock-step, full PDO exchange, 6 drives + plant at 4 kHz; real-time factor = "
-             "simulated s / wall s (median of runs); controller cycle = decode + law + encode")
+             "simulated s / wall s (median of runs); controller cycle = decode + law + encode; "
+             "period = drive loops + plant over one 4 ms bus period (16 inner steps)")
     return BenchReport("servo", tuple(rows), notes)
+
+
+def _period_cost(robot, repeats: int) -> list[BenchRow]:
+    """One 4 ms bus period of the drives and the plant (16 inner steps, every brake open), three
+    ways: all compiled (the kernel's own ABA), compiled loops calling Pinocchio's ``aba`` per
+    step, and the pure-Python reference. Median µs per period."""
+    import time
+
+    from vrc.controller.servo import ControlLaw
+    from vrc.controller.sim import ServoSim
+    from vrc.drives import kernel
+
+    sim = ServoSim(robot, ControlLaw.DECENTRALIZED)
+    sim.start(robot.home)
+    try:
+        system = sim.system
+        lp, plant = system.loops, system.plant
+        h, steps = system.h, round(0.004 / system.h)
+        sp = lp.setpoints()
+        state = (plant.q.copy(), plant.qd.copy(), lp.st.copy())
+
+        def reset():
+            plant.q, plant.qd = state[0].copy(), state[1].copy()
+            lp.st[:] = state[2]
+
+        def compiled_loops(q, qd):
+            return lp.step_compiled(np.array(q), np.array(qd), sp)
+
+        ways = {"period, all compiled (kernel ABA)": lambda: plant.run_compiled(
+                    steps, h, sp, lp.prm, lp.st),
+                "period, compiled loops + pin.aba per step": lambda: plant.run_free(
+                    steps, compiled_loops),
+                "period, pure-Python reference": lambda: plant.run_free(steps, lp.step)}
+        if not kernel.AVAILABLE:
+            ways = {"period, pure-Python reference": ways["period, pure-Python reference"]}
+        rows = []
+        for name, way in ways.items():
+            times = []
+            for _ in range(repeats if "Python" not in name else max(repeats // 10, 5)):
+                reset()
+                t0 = time.perf_counter()
+                way()
+                times.append(time.perf_counter() - t0)
+            rows.append(BenchRow(name, float(np.median(times)) * 1e6, "us"))
+        return rows
+    finally:
+        sim.close()

@@ -39,6 +39,7 @@ from vrc.controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, bui
 from vrc.controller.master.supervision import Fault, FaultKind, HeartbeatConsumer, decode_emcy
 from vrc.controller.servo.laws import JointFeedback, ServoCommand
 from vrc.drives.axis import AxisParams, Scaling
+from vrc.drives.bus import LockstepBus, LockstepFrame
 from vrc.drives.cia402 import (
     COB_NMT,
     COB_SYNC,
@@ -202,6 +203,8 @@ class CanopenMaster:
             self.network.add_node(remote)
             self.nodes[node] = remote
         self._notifier: can.Notifier | None = None
+        # On the lock-step bus frames need not be python-can messages (drives/bus.py).
+        self._frame = LockstepFrame if isinstance(bus, LockstepBus) else _message
         if hasattr(bus, "set_receive_callback"):
             bus.set_receive_callback(self._on_frame)
             self.threaded = False
@@ -400,8 +403,7 @@ class CanopenMaster:
                 f"node {node}: no SDO answer reading {index:#06x}:{sub} ({exc})") from None
 
     def _nmt(self, command: NmtCommand, node: int) -> None:
-        self.bus.send(can.Message(arbitration_id=COB_NMT, data=bytes([int(command), node]),
-                                  is_extended_id=False))
+        self.bus.send(self._frame(COB_NMT, bytes([int(command), node]), False))
 
     def _wait(self, done: Callable[[], bool], timeout: float) -> None:
         """Threaded buses: poll ``done`` up to ``timeout`` s (lock-step: already decided)."""
@@ -437,7 +439,7 @@ class CanopenMaster:
         self.cycle += 1
         self._received = 0
         self._all_in.clear()
-        self.bus.send(can.Message(arbitration_id=COB_SYNC, data=b"", is_extended_id=False))
+        self.bus.send(self._frame(COB_SYNC, b"", False))
 
     def feedback(self) -> CycleFeedback:
         """Decode this cycle's TPDOs and supervise: a missing TPDO, an expired heartbeat or a
@@ -504,7 +506,7 @@ class CanopenMaster:
         for frame in self.encode(cmd):
             send(frame)
 
-    def encode(self, cmd: ServoCommand | None) -> list[can.Message]:
+    def encode(self, cmd: ServoCommand | None) -> list[can.Message | LockstepFrame]:
         """This cycle's RPDO frames: the law's set-points while ENABLING or RUNNING, else the
         measured position with zero torque; the controlword follows the master's state."""
         cw = self._cw
@@ -539,19 +541,17 @@ class CanopenMaster:
         image = {"cw": cw, "position": counts, "torque": torque, "torque_offset": torque,
                  "velocity_offset": velocity}
         frames = []
-        message = can.Message
+        frame = self._frame
         for g in self._tx_groups:
             # Axis-major interleave of the fields, the order of the joined payloads.
             values = [v for row in zip(*[image[f] for f in g.fields], strict=True) for v in row]
             data = g.codec.pack(*values)
             if g.shared:
-                frames.append(message(arbitration_id=g.cob_ids[0], data=data,
-                                      is_extended_id=False, is_fd=g.fd, bitrate_switch=g.fd))
+                frames.append(frame(g.cob_ids[0], data, g.fd))
                 continue
             size = g.size
             for i, cob in enumerate(g.cob_ids):
-                frames.append(message(arbitration_id=cob, data=data[i * size:(i + 1) * size],
-                                      is_extended_id=False, is_fd=g.fd, bitrate_switch=g.fd))
+                frames.append(frame(cob, data[i * size:(i + 1) * size], g.fd))
         return frames
 
     # ------------------------------------------------------------------ end
@@ -580,6 +580,12 @@ class CanopenMaster:
 
 
 _decode_state = functools.lru_cache(maxsize=1024)(decode_state)
+
+
+def _message(cob_id: int, data: bytes, fd: bool) -> can.Message:
+    """A python-can message of a standard-id frame (FD with bit-rate switch when ``fd``)."""
+    return can.Message(arbitration_id=cob_id, data=data, is_extended_id=False, is_fd=fd,
+                       bitrate_switch=fd)
 
 
 def _repeat(codec: struct.Struct, n: int) -> struct.Struct:
