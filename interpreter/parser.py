@@ -60,13 +60,7 @@ class _Engine:
         self.builder = builder = _Builder()
         frontend = lark.parser
         self.lexer = frontend.lexer
-        self.scanners = {}
-        for st, basic in self.lexer.lexers.items():
-            scanner = basic.scanner
-            if len(scanner._mres) != 1 or any(t in basic.callback for t in basic.ignore_types):
-                raise RuntimeError("pdl2.lark: unexpected lexer layout (lark version?)")
-            self.scanners[st] = (scanner._mres[0], frozenset(basic.newline_types),
-                                 frozenset(basic.ignore_types), dict(basic.callback))
+        self.scanners = _Scanners(self.lexer.lexers)
         table = frontend.parser._parse_table
         self.start_states = table.start_states
         self.end_states = table.end_states
@@ -183,6 +177,25 @@ class _Engine:
     def _unexpected(self, token: Token, state: int) -> UnexpectedToken:
         expected = {s for s in self.states[state] if s.isupper()}
         return UnexpectedToken(token, expected)
+
+
+class _Scanners(dict):
+    """LALR state -> (regex, newline types, ignore types, callbacks) of its contextual lexer,
+    built on first use: compiling all ~185 per-state regexes up front cost every start (`vrc
+    check` of a short program) more than the parse."""
+
+    def __init__(self, lexers: dict):
+        super().__init__()
+        self._lexers = lexers
+
+    def __missing__(self, st):
+        basic = self._lexers[st]
+        scanner = basic.scanner
+        if len(scanner._mres) != 1 or any(t in basic.callback for t in basic.ignore_types):
+            raise RuntimeError("pdl2.lark: unexpected lexer layout (lark version?)")
+        entry = self[st] = (scanner._mres[0], frozenset(basic.newline_types),
+                            frozenset(basic.ignore_types), dict(basic.callback))
+        return entry
 
 
 class _LexFallback(Exception):

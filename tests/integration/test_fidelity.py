@@ -53,7 +53,8 @@ def test_ideal_and_full_differ_by_the_measured_settling(runs):
         assert abs((cf - ci) - sum(moves)) <= (len(moves) + 1) * tick + 1e-9
 
 
-def test_the_ideal_summary_says_so_and_shows_no_tracking_error():
+def test_the_ideal_summary_says_so_and_shows_no_tracking_error(runs):
+    assert "ideal" in runs[1][1].to_text() and "ideal" not in runs[0][1].to_text()
     proc = run_vrc("run", str(PACK), "--cycles", "1", "--fidelity", "ideal", "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
@@ -61,8 +62,6 @@ def test_the_ideal_summary_says_so_and_shows_no_tracking_error():
     assert summary["bus_load_percent"] == 0.0
     assert max(summary["max_following_error_deg"]) == 0.0
     assert len(summary["cycle_times_s"]) == 1
-    text = run_vrc("run", str(PACK), "--cycles", "1", "--fidelity", "ideal")
-    assert "ideal" in text.stdout
 
 
 def test_ideal_refuses_what_needs_the_bus(tmp_path):
