@@ -254,9 +254,13 @@ class MotionQueue:
         # kept for progress() and the path-error figure: no second sampling per cycle
         self._commanded_pose = s.pose[0] if s.pose is not None else None
         self._commanded_q = s.q[0]
-        refs = tuple(
-            Reference(s.q[k], pt.rate * s.qd[k], pt.rate**2 * s.qdd[k] + pt.rate_dot * s.qd[k])
-            for k in range(len(ts)))
+        if pt.rate == 1.0 and pt.rate_dot == 0.0:  # path time = time: the plan as it is
+            refs = tuple(Reference(s.q[k], s.qd[k], s.qdd[k]) for k in range(len(ts)))
+        else:
+            refs = tuple(
+                Reference(s.q[k], pt.rate * s.qd[k],
+                          pt.rate**2 * s.qdd[k] + pt.rate_dot * s.qd[k])
+                for k in range(len(ts)))
         self._update_states(chain, pt.tau, now, measured_q)
         if self._cancel_pending is not None and self.clock.stopped:
             self.hold_q = refs[0].q.copy()
