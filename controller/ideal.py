@@ -104,7 +104,8 @@ class IdealServo:
             q, qd, qdd = self._held, self._zero, self._zero
         else:
             q, qd, qdd = ref_cmd.q, ref_cmd.qd, ref_cmd.qdd
-        tau = system.plant.dynamics.inverse_dynamics(q, qd, qdd)
+        inverse = getattr(system.plant.dynamics, "inverse_dynamics", None)
+        tau = inverse(q, qd, qdd) if inverse is not None else np.zeros(len(q))
         fb = CycleFeedback(system.time, q, qd, tau, (), True)
         system.q, system.qd, system.tau_joint = q, qd, tau
         self._cycles += 1

@@ -13,8 +13,8 @@ model is attached), and :meth:`Plant.run_compiled`, one call of the compiled ker
 period (:mod:`vrc.drives.kernel`).
 
 External generalised forces: a constant joint torque (:meth:`Plant.set_external_torque`) is
-part of both paths; a model ``external_force(q, q̇) -> (n,) N·m`` (contact forces, …) set with
-:meth:`Plant.set_external_force` is evaluated every inner step on the Python path.
+part of both paths; a source (:class:`ExternalForce`, e.g. contact) set with
+:meth:`Plant.set_external_force` is queried every inner step on the Python path.
 """
 
 from __future__ import annotations
@@ -26,8 +26,6 @@ import numpy as np
 from vrc.drives import kernel
 from vrc.drives.chain import SerialChain
 from vrc.drives.errors import ConfigurationError
-
-ExternalForce = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 class ArmDynamics(Protocol):
@@ -49,6 +47,15 @@ class ArmDynamics(Protocol):
     # lets the plant run compiled (checked with getattr, so simple test arms need not have it).
 
 
+class ExternalForce(Protocol):
+    """A world acting on the arm (e.g. penalty contact with a surface): queried once per
+    integration step, before the step, with the state at its start."""
+
+    def generalized_force(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Joint-side generalised force Jᵀ f (n,) [N·m] at joint state q (n,) rad, q̇ (n,) rad/s."""
+        ...
+
+
 class Plant:
     """Joint state (q, q̇) of the arm and its integrator.
 
@@ -68,7 +75,7 @@ class Plant:
         self.h = h
         self.tau_ext = np.zeros(self.n)
         self._ext = False
-        self.external_force: ExternalForce | None = None
+        self.external: ExternalForce | None = None
 
     @property
     def dynamics(self) -> ArmDynamics:
@@ -85,12 +92,7 @@ class Plant:
     @property
     def compiled(self) -> bool:
         """:meth:`run_compiled` can run: numba present, the arm a serial chain, no force model."""
-        return kernel.AVAILABLE and self.chain is not None and self.external_force is None
-
-    def set_external_force(self, model: ExternalForce | None) -> None:
-        """A generalised force model ``model(q, q̇) -> (n,)`` N·m (joint side) added every
-        inner step from now on (None removes it); the plant then integrates in Python."""
-        self.external_force = model
+        return kernel.AVAILABLE and self.chain is not None and self.external is None
 
     def run_compiled(self, n: int, h: float, sp: np.ndarray, prm: np.ndarray,
                      st: np.ndarray) -> np.ndarray:
@@ -104,6 +106,12 @@ class Plant:
                                 c.coulomb_half, 1.0 / c.smoothing)
         self.q, self.qd, self.qdd = q, qd, qdd
         return tau
+
+    def set_external_force(self, source: ExternalForce | None) -> None:
+        """A state-dependent generalised force (contact) added at every step from now on; None
+        removes it. Kept apart from the drives' torques and from :meth:`set_external_torque`.
+        With a source the plant integrates in Python (the loops stay compiled)."""
+        self.external = source
 
     def set_external_torque(self, tau: np.ndarray) -> None:
         """A joint-side disturbance torque (n,) [N·m] added from now on."""
@@ -120,15 +128,15 @@ class Plant:
         h = self.h
         q, qd, qdd = self.q, self.qd, self.qdd
         ext = self.tau_ext if self._ext else None
-        force = self.external_force
+        world = None if self.external is None else self.external.generalized_force
         array = np.array
         tau = None
         for _ in range(n):
             tau = array(torque(q.tolist(), qd.tolist()))
-            total = tau if ext is None else tau + ext
-            if force is not None:
-                total = total + force(q, qd)
-            qdd = fd(q, qd, total)
+            applied = tau if ext is None else tau + ext
+            if world is not None:
+                applied = applied + world(q, qd)
+            qdd = fd(q, qd, applied)
             qd = qd + h * qdd
             q = q + h * qd
         self.q, self.qd, self.qdd = q, qd, qdd
@@ -142,8 +150,8 @@ class Plant:
             return
         if self._ext:
             tau = tau + self.tau_ext
-        if self.external_force is not None:
-            tau = tau + self.external_force(self.q, self.qd)
+        if self.external is not None:
+            tau = tau + self.external.generalized_force(self.q, self.qd)
         h = self.h
         if any_locked:
             qd = np.where(locked, 0.0, self.qd)

@@ -18,7 +18,7 @@ def execute(args: argparse.Namespace) -> int:
     from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
 
     rows = []
-    for name in args.files or builtin_names():
+    for name in args.files or builtin_names(closed_chains=True):
         robot = load_robot(name)
         spec = robot.spec
         rows.append({

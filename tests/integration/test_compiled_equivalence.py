@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from vrc.controller.model import load_robot
-from vrc.controller.servo import ControlLaw, CycloidTrajectory
+from vrc.controller.servo import JOINT_LAWS, ControlLaw, CycloidTrajectory
 from vrc.controller.sim import ServoSim, axis_params, reference_scenario
 from vrc.drives import kernel
 from vrc.drives.cia402 import EmcyCode
@@ -115,7 +115,7 @@ def _check_aba(robot, states):
     assert worst <= 1e-10
 
 
-@pytest.mark.parametrize("law", list(ControlLaw))
+@pytest.mark.parametrize("law", [*JOINT_LAWS, ControlLaw.CARTESIAN])
 def test_every_law_runs_the_same_compiled_and_in_python(puma, short_reference, law):
     compiled = _run(puma, law, short_reference, True)
     reference = _run(puma, law, short_reference, False)
@@ -179,10 +179,26 @@ def test_a_state_dependent_force_model_takes_the_python_path(puma, short_referen
     sim.start(short_reference.sample(0.0).q)
     try:
         assert sim.system.plant.compiled
-        sim.system.plant.set_external_force(lambda q, qd: -5.0 * qd)
+        sim.system.plant.set_external_force(_Damper())
         assert not sim.system.plant.compiled
         before = sim.system.time
         sim.system.advance(0.004)
         assert sim.system.time > before
     finally:
         sim.close()
+
+
+class _Damper:
+    """A state-dependent world (drives.plant.ExternalForce): viscous joint damping."""
+
+    def generalized_force(self, q, qd):
+        return -5.0 * qd
+
+
+def test_a_world_runs_the_same_with_compiled_loops_and_in_python(puma, short_reference):
+    """With an external force source the plant integrates in Python; the drive loops stay
+    compiled and agree with the reference."""
+    compiled = _run(puma, ControlLaw.DECENTRALIZED, short_reference, True, world=_Damper())
+    reference = _run(puma, ControlLaw.DECENTRALIZED, short_reference, False, world=_Damper())
+    assert not compiled[2].system.plant.compiled
+    _assert_same(puma, compiled, reference)
