@@ -70,13 +70,7 @@ class _Engine:
         self.builder = builder = _Builder()
         frontend = lark.parser
         self.lexer = frontend.lexer
-        self.scanners = {}
-        for st, basic in self.lexer.lexers.items():
-            scanner = basic.scanner
-            if len(scanner._mres) != 1 or any(t in basic.callback for t in basic.ignore_types):
-                raise RuntimeError("pdl2.lark: unexpected lexer layout (lark version?)")
-            self.scanners[st] = (scanner._mres[0], frozenset(basic.newline_types),
-                                 frozenset(basic.ignore_types), dict(basic.callback))
+        self.scanners = _Scanners(self.lexer.lexers)
         table = frontend.parser._parse_table
         self.start_states = table.start_states
         self.end_states = table.end_states
@@ -206,6 +200,25 @@ def _too_deep(file: str, tok: Token) -> PdlSyntaxError:
                           "blocks): vrc accepts about 290 levels of parentheses or 70 nested "
                           "blocks", Span(file, tok.line, tok.column, tok.end_line or tok.line,
                                          tok.end_column or tok.column + 1))
+
+
+class _Scanners(dict):
+    """LALR state -> (regex, newline types, ignore types, callbacks) of its contextual lexer,
+    built on first use: compiling all ~185 per-state regexes up front cost every start (`vrc
+    check` of a short program) more than the parse."""
+
+    def __init__(self, lexers: dict):
+        super().__init__()
+        self._lexers = lexers
+
+    def __missing__(self, st):
+        basic = self._lexers[st]
+        scanner = basic.scanner
+        if len(scanner._mres) != 1 or any(t in basic.callback for t in basic.ignore_types):
+            raise RuntimeError("pdl2.lark: unexpected lexer layout (lark version?)")
+        entry = self[st] = (scanner._mres[0], frozenset(basic.newline_types),
+                            frozenset(basic.ignore_types), dict(basic.callback))
+        return entry
 
 
 class _LexFallback(Exception):
