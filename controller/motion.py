@@ -301,6 +301,11 @@ class MotionQueue:
         """Every motion submitted so far, in order."""
         return list(self._entries.values())
 
+    def planned(self) -> tuple[object, ...]:
+        """The trajectories queued now, running one first (each sampled from its own t = 0);
+        a new tuple each call, safe to read from another thread (the 3-D view does)."""
+        return tuple(chain.trajectory for chain in self._chains)
+
     def entry(self, motion_id: int) -> Entry:
         """The entry of a submitted motion id."""
         return self._entries[motion_id]

@@ -216,6 +216,7 @@ class ControlUnit:
         q0 = self.robot.home.copy() if options.q0 is None else np.array(options.q0, dtype=float)
         self.q = q0.copy()
         self.qd = np.zeros(n)
+        self.q_ref = q0.copy()
         self.tau = np.zeros(n)
         self.plant = self.robot
         self._time_base = 0.0
@@ -475,6 +476,7 @@ class ControlUnit:
             self.state = UnitState.ENDED
 
     def _record(self, t: float, ref) -> None:
+        self.q_ref = ref.q  # the joint reference of this cycle (read by the 3-D view)
         err = np.abs(ref.q - self.q)
         np.maximum(self.stats.max_err, err, out=self.stats.max_err)
         np.maximum(self.stats.peak_tau, np.abs(self.tau), out=self.stats.peak_tau)

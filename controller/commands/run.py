@@ -36,10 +36,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bus", default="lockstep", metavar="lockstep|virtual|socketcan:CH",
                         help="CAN interface (default lockstep: deterministic, in-process)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    parser.add_argument("--view", nargs="?", const=DEFAULT_VIEW_PORT, type=port_number,
+                        metavar="PORT",
+                        help=f"serve a live 3-D view on http://127.0.0.1:PORT/ (default "
+                             f"{DEFAULT_VIEW_PORT}; 0 = any free port); give it after PROGRAM")
     parser.add_argument("--inject", action="append", default=[], type=_injection,
                         metavar="KIND:NODE@S",
                         help="provoke a fault: drive|heartbeat|tpdo|node on a drive at a time "
                              "(repeatable), e.g. drive:3@1.5")
+
+
+DEFAULT_VIEW_PORT = 8080
+
+
+def port_number(text: str) -> int:
+    """A TCP port 0..65535 (0 = any free port)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be within 0..65535, got {value}")
+    return value
 
 
 def _positive_int(text: str) -> int:
@@ -150,11 +168,15 @@ def execute(args: argparse.Namespace) -> int:
 
     unit = ControlUnit(options, write=write)
     unit.load(program, options.vars_file)
+    view = _open_view(unit, program, args.view) if args.view is not None else None
     progress = _Progress(args.until)
     try:
         summary = unit.run(progress)
     finally:
         progress.close()
+        if view is not None:
+            _linger(view)
+            view.close()
     try:
         if args.plot is not None:
             from vrc.controller.plots import plot_trace
@@ -174,3 +196,39 @@ def execute(args: argparse.Namespace) -> int:
     if summary.exit_code != 0 and summary.message:
         print(summary.message, file=sys.stderr)
     return summary.exit_code
+
+
+def _open_view(unit, program: Path, port: int):
+    """The live 3-D view of the run (its URL on stderr), with the work cell when one exists."""
+    from vrc.controller.view.live import LiveView, snapshot_of
+
+    view = LiveView(unit.robot, port, title=f"vrc run {program.name}")
+    show_cell_beside(view, program)
+    view.attach(lambda: snapshot_of(unit))
+    print(f"view: {view.url}", file=sys.stderr, flush=True)
+    return view
+
+
+def show_cell_beside(view, program: Path | None) -> None:
+    """Draw PROGRAM.cell.toml beside the program, when the work-cell module and file exist."""
+    if program is None:
+        return
+    try:
+        from vrc.controller.cell import load_cell
+    except ImportError:  # the work-cell module is not part of this build
+        return
+    path = program.with_name(program.stem + ".cell.toml")
+    if path.is_file():
+        view.scene.show_cell(load_cell(path))
+
+
+def _linger(view) -> None:
+    """On a terminal, keep the page up after the run until Ctrl-C (the last state stays)."""
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        return
+    print(f"view: the run has ended; {view.url} stays up until Ctrl-C", file=sys.stderr)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass

@@ -1,0 +1,179 @@
+"""The arm's 3-D scene on a viser server: links, frames, planned path, TCP trace, obstacles.
+
+Scene tree (viser node names; poses relative to the parent)::
+
+    /world              the world frame, with a floor grid
+    /world/uframe       $UFRAME
+    /world/base         $BASE: the robot's base frame; everything below is in base coordinates
+    /world/base/link{i} link i's frame (i = 0 is the fixed base), its solids as children
+    /world/base/tool    the TCP frame flange · $TOOL
+    /world/base/path    the planned TCP path (line segments)
+    /world/base/trace/k the measured TCP trace, in chunks so that an update sends a few points
+    /world/base/cell/*  the work cell's obstacles and surfaces, when a cell file is loaded
+
+:meth:`ArmScene.show` takes joint values and sets the link frames; it is the only writer of
+poses and the thing the tests compare against :meth:`Robot.fk`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from vrc.controller.model.visual import ArmKinematics, ShapeKind, visual_model
+
+__all__ = ["ArmScene", "wxyz_position"]
+
+# no shadows: software WebGL (headless browsers, remote desktops) renders far faster without
+_FLAT = {"cast_shadow": False, "receive_shadow": False}
+_TRACE_CHUNK = 32  # points per frozen trace chunk
+_TRACE_CHUNKS = 40  # chunks kept (older ones are removed)
+
+
+def wxyz_position(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(quaternion w, x, y, z (4,), translation (3,)) of a (4, 4) transform."""
+    quat = pin.Quaternion(np.asarray(t[:3, :3], dtype=float))
+    quat.normalize()
+    c = quat.coeffs()  # x, y, z, w
+    return np.array([c[3], c[0], c[1], c[2]]), np.array(t[:3, 3], dtype=float)
+
+
+class ArmScene:
+    """The arm of ``robot`` drawn on ``server`` (a ``viser.ViserServer``).
+
+    Args:
+        server: the viser server.
+        robot: a :class:`controller.model.Robot`.
+    """
+
+    def __init__(self, server, robot):
+        self.server = server
+        self.robot = robot
+        self.kin = ArmKinematics(robot)
+        self.visual = visual_model(robot)
+        scene = server.scene
+        reach = self.visual.reach
+        self._axes = 0.12 * reach
+        server.initial_camera.position = (1.6 * reach, -1.6 * reach, 1.1 * reach)
+        server.initial_camera.look_at = (0.0, 0.0, 0.35 * reach)
+        scene.add_grid("/world/grid", width=2.5 * reach, height=2.5 * reach,
+                       cell_size=0.1 * reach, section_size=0.5 * reach)
+        self.base = scene.add_frame("/world/base", axes_length=self._axes,
+                                    axes_radius=0.04 * self._axes)
+        scene.add_label("/world/base/label", "$BASE")
+        self.uframe = scene.add_frame("/world/uframe", axes_length=0.8 * self._axes,
+                                      axes_radius=0.04 * self._axes)
+        scene.add_label("/world/uframe/label", "$UFRAME", anchor="bottom-right")
+        self.links = []
+        for link in self.visual.links:
+            node = scene.add_frame(f"/world/base/{link.name}", show_axes=False)
+            for k, s in enumerate(link.shapes):
+                wxyz, pos = wxyz_position(s.pose)
+                name = f"/world/base/{link.name}/s{k}"
+                if s.kind is ShapeKind.CYLINDER:
+                    scene.add_cylinder(name, radius=s.radius, height=s.length, color=s.color,
+                                       radial_segments=20, wxyz=wxyz, position=pos, **_FLAT)
+                elif s.kind is ShapeKind.SPHERE:
+                    scene.add_icosphere(name, radius=s.radius, color=s.color, subdivisions=2,
+                                        wxyz=wxyz, position=pos, **_FLAT)
+                else:
+                    scene.add_box(name, dimensions=s.size, color=s.color, wxyz=wxyz,
+                                  position=pos, **_FLAT)
+            self.links.append(node)
+        self.tool = scene.add_frame("/world/base/tool", axes_length=0.6 * self._axes,
+                                    axes_radius=0.04 * self._axes)
+        scene.add_label("/world/base/tool/label", "$TOOL")
+        self._path_handle = None
+        self._path_key: object = None
+        self._trace_points: list[np.ndarray] = []
+        self._trace_chunks: list = []
+        self._trace_live = None
+        self._trace_count = 0
+        self.q = np.array(robot.home, dtype=float)
+
+    # -- arm ------------------------------------------------------------------------------------
+    def link_poses(self, q: np.ndarray) -> np.ndarray:
+        """The link frame poses (n + 1, 4, 4) in the base frame that :meth:`show` sets."""
+        return self.kin.link_frames(q)
+
+    def show(self, q: np.ndarray, tool_pdl: np.ndarray | None = None) -> np.ndarray:
+        """Put the arm at joints q (n,) rad; ``tool_pdl`` (4, 4) is $TOOL (flange → TCP),
+        default the robot file's tool. Returns the TCP pose (4, 4) drawn."""
+        self.q = np.array(q, dtype=float)
+        frames = self.kin.link_frames(self.q)
+        with self.server.atomic():
+            for node, t in zip(self.links, frames, strict=True):
+                node.wxyz, node.position = wxyz_position(t)
+            tcp = (self.kin.flange(self.q) @ tool_pdl if tool_pdl is not None
+                   else self.kin.tool(self.q))
+            self.tool.wxyz, self.tool.position = wxyz_position(tcp)
+        return tcp
+
+    def set_frames(self, base: np.ndarray, uframe: np.ndarray) -> None:
+        """$BASE and $UFRAME poses (4, 4) in the world frame."""
+        self.base.wxyz, self.base.position = wxyz_position(base)
+        self.uframe.wxyz, self.uframe.position = wxyz_position(uframe)
+
+    # -- paths ----------------------------------------------------------------------------------
+    def set_path(self, points: np.ndarray | None, key: object = None) -> None:
+        """The planned TCP path, points (m, 3) in the base frame (None: none planned). ``key``
+        identifies the plan: an unchanged key sends nothing."""
+        if key is not None and key == self._path_key:
+            return
+        self._path_key = key
+        if self._path_handle is not None:
+            self._path_handle.remove()
+            self._path_handle = None
+        if points is None or len(points) < 2:
+            return
+        seg = np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
+        self._path_handle = self.server.scene.add_line_segments(
+            "/world/base/path", seg, colors=(40, 120, 255), thickness=2.0,
+            thickness_units="screen")
+
+    def add_trace_point(self, p: np.ndarray) -> None:
+        """Append the TCP position p (3,) m to the measured trace."""
+        p = np.asarray(p, dtype=float)
+        if self._trace_points and np.linalg.norm(p - self._trace_points[-1]) < 1e-4:
+            return
+        self._trace_points.append(p)
+        if len(self._trace_points) >= 2:
+            self._trace_live = self._segments(f"/world/base/trace/{self._trace_count}",
+                                              self._trace_points, self._trace_live)
+        if len(self._trace_points) >= _TRACE_CHUNK:
+            self._trace_chunks.append(self._trace_live)
+            self._trace_live = None
+            self._trace_count += 1
+            self._trace_points = [self._trace_points[-1]]
+            while len(self._trace_chunks) > _TRACE_CHUNKS:
+                self._trace_chunks.pop(0).remove()
+
+    def set_trace(self, points: np.ndarray) -> None:
+        """Replace the trace by the polyline points (m, 3) (replay)."""
+        self.clear_trace()
+        if len(points) >= 2:
+            self._trace_live = self._segments("/world/base/trace/all", list(points), None)
+
+    def clear_trace(self) -> None:
+        for h in [*self._trace_chunks, self._trace_live]:
+            if h is not None:
+                h.remove()
+        self._trace_chunks, self._trace_live, self._trace_points = [], None, []
+
+    def _segments(self, name: str, points: list[np.ndarray], old):
+        pts = np.asarray(points, dtype=np.float32)
+        seg = np.stack([pts[:-1], pts[1:]], axis=1)
+        if old is not None and len(old.points) == len(seg):
+            old.points = seg
+            return old
+        if old is not None:
+            old.remove()
+        return self.server.scene.add_line_segments(name, seg, colors=(220, 30, 30),
+                                                   thickness=2.5, thickness_units="screen")
+
+    # -- work cell ------------------------------------------------------------------------------
+    def show_cell(self, cell) -> int:
+        """Draw a work cell's obstacles and surfaces (see :mod:`controller.view.cell_display`);
+        returns how many solids were drawn."""
+        from vrc.controller.view.cell_display import draw_cell
+
+        return draw_cell(self.server.scene, cell, "/world/base/cell")
