@@ -10,6 +10,7 @@ reads nothing and sends nothing. Kinematics for drawing run on the view's own Pi
 from __future__ import annotations
 
 import contextlib
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -23,6 +24,7 @@ __all__ = ["MAX_RATE_HZ", "ArmSnapshot", "LiveView", "open_server", "snapshot_of
            "status_markdown"]
 
 MAX_RATE_HZ = 30.0
+SWITCH_INTERVAL_S = 0.001
 _PATH_SAMPLES = 120  # points per planned trajectory
 
 
@@ -113,6 +115,14 @@ def open_server(port: int, title: str):
         import viser
     except ImportError:
         raise UsageError("--view needs the 'viser' package (pip install viser)") from None
+    import rich
+
+    # viser prints its banner and "Server stopped" through rich's global console, to stdout,
+    # which is the pendant's and `vrc run`'s output: we print the URL ourselves
+    rich.reconfigure(quiet=True)
+    # the control loop is CPU-bound; a short GIL switch interval lets the server's I/O thread
+    # serve the page while it runs (the default 5 ms starves it on a busy machine)
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
     try:
         server = viser.ViserServer(host="127.0.0.1", port=port, label=title, verbose=False)
     except OSError as exc:
