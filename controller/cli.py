@@ -19,7 +19,7 @@ EXIT_PROGRAM_ERROR = 1
 EXIT_USAGE = 2
 EXIT_FAULT = 3
 
-COMMANDS: tuple[str, ...] = ("run", "check", "pendant", "robots", "bench", "servo")
+COMMANDS: tuple[str, ...] = ("run", "check", "pendant", "robots", "bench", "servo", "replay")
 
 
 def _load_commands() -> dict[str, object]:

@@ -4,19 +4,47 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
+from vrc.controller.errors import UsageError
 from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
 
-HELP = "list the built-in robots (DOF, reach, payload, source), or validate robot files"
+HELP = ("list the built-in robots (DOF, reach, payload, source), validate robot files, or "
+        "'export-urdf NAME' a URDF")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="*", metavar="FILE.toml",
-                        help="robot description files to validate and list instead")
+                        help="robot description files to validate and list instead; or "
+                             "'export-urdf NAME|FILE.toml' to print (or -o write) its URDF")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("-o", "--output", type=Path, metavar="FILE.urdf",
+                        help="export-urdf: write the URDF here instead of standard output")
+
+
+def _export_urdf(args: argparse.Namespace) -> int:
+    from vrc.controller.model.urdf import robot_urdf
+
+    if len(args.files) != 2:
+        raise UsageError("usage: vrc robots export-urdf NAME|FILE.toml [-o FILE.urdf]")
+    text = robot_urdf(load_robot(args.files[1]))
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        args.output.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"-o: cannot write {args.output}: {exc.strerror}") from None
+    print(f"wrote {args.output}", file=sys.stderr)
+    return 0
 
 
 def execute(args: argparse.Namespace) -> int:
+    if args.files and args.files[0] == "export-urdf":
+        return _export_urdf(args)
+    if args.output is not None:
+        raise UsageError("-o/--output goes with export-urdf")
     rows = []
     for name in args.files or builtin_names():
         robot = load_robot(name)
