@@ -54,7 +54,8 @@ class ArmScene:
         reach = self.visual.reach
         self._axes = 0.12 * reach
         server.initial_camera.position = (1.6 * reach, -1.6 * reach, 1.1 * reach)
-        server.initial_camera.look_at = (0.0, 0.0, 0.35 * reach)
+        # aimed right of the arm so that the control panel (top right) does not hide it
+        server.initial_camera.look_at = (0.3 * reach, 0.3 * reach, 0.35 * reach)
         scene.add_grid("/world/grid", width=2.5 * reach, height=2.5 * reach,
                        cell_size=0.1 * reach, section_size=0.5 * reach)
         self.base = scene.add_frame("/world/base", axes_length=self._axes,

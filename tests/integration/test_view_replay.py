@@ -6,6 +6,7 @@ pose), and the robot's forward kinematics projected through the figure's camera 
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import subprocess
 
@@ -51,7 +52,7 @@ def _upper_arm_pixel(renderer, robot, q):
     ax = renderer.ax
     x2, y2, _ = proj3d.proj_transform(mid[0], mid[1], mid[2], ax.get_proj())
     px, py = ax.transData.transform((x2, y2))
-    return int(round(SIZE[1] - py)), int(round(px))
+    return round(SIZE[1] - py), round(px)
 
 
 def _is_arm_colour(rgb) -> bool:
@@ -100,7 +101,7 @@ def test_renderer_centre_lines_end_at_fk():
     for q in rng.uniform(robot.q_min, robot.q_max, size=(50, robot.dof)):
         segs = renderer.segments(q)
         np.testing.assert_allclose(segs[-1][1], robot.fk(q)[:3, 3], atol=1e-12)
-        for (_a, b), (c, _d) in zip(segs[:-1], segs[1:], strict=True):
+        for (_a, b), (c, _d) in itertools.pairwise(segs):
             np.testing.assert_allclose(b, c, atol=1e-12)  # one connected chain
 
 
