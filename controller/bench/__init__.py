@@ -6,7 +6,7 @@ import importlib
 
 from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
-SECTIONS: tuple[str, ...] = ("model", "interpreter", "planner", "servo")
+SECTIONS: tuple[str, ...] = ("model", "interpreter", "planner", "servo", "view")
 
 __all__ = ["SECTIONS", "BenchReport", "BenchRow", "Better", "run_section"]
 

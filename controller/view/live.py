@@ -1,6 +1,7 @@
 """The live view of a running control unit: a viser page on 127.0.0.1, fed by a sampler thread.
 
-The control loop never calls into the view. A daemon thread wakes at the display rate (≤ 30 Hz),
+The control loop never calls into the view. A daemon thread wakes at the display rate (≤ 30 Hz,
+lower when one update costs more than :data:`MAX_DUTY` of the frame period),
 reads a :class:`ArmSnapshot` of the unit (plain attribute reads: the loop replaces its arrays
 each cycle instead of writing into them) and updates the page; with no browser connected it
 reads nothing and sends nothing. Kinematics for drawing run on the view's own Pinocchio data
@@ -24,6 +25,7 @@ __all__ = ["MAX_RATE_HZ", "ArmSnapshot", "LiveView", "open_server", "snapshot_of
            "status_markdown"]
 
 MAX_RATE_HZ = 30.0
+MAX_DUTY = 0.03  # share of wall time the view's sampler may spend updating the page
 SWITCH_INTERVAL_S = 0.001
 _PATH_SAMPLES = 120  # points per planned trajectory
 
@@ -165,8 +167,12 @@ class LiveView:
 
     def _loop(self) -> None:
         next_at = time.perf_counter()
+        cost = 0.0  # smoothed CPU seconds of one update on this thread
         while not self._stop.is_set():
-            next_at += self.period
+            # the display rate gives way when updates are expensive (slow or busy machine): the
+            # thread holds the GIL for at most MAX_DUTY of the wall time, so the control loop
+            # keeps >= 97 % of it
+            next_at += max(self.period, cost / MAX_DUTY)
             delay = next_at - time.perf_counter()
             if delay < 0:  # fell behind (busy machine): skip frames, never queue them
                 next_at = time.perf_counter()
@@ -180,7 +186,9 @@ class LiveView:
             except Exception:  # the unit may be between states; the next frame will do
                 continue
             if snap is not None:
+                cpu0 = time.thread_time()
                 self.render(snap)
+                cost = 0.8 * cost + 0.2 * (time.thread_time() - cpu0)
 
     def render(self, snap: ArmSnapshot) -> None:
         """Update the page from one snapshot."""

@@ -25,7 +25,9 @@ __all__ = ["ArmScene", "wxyz_position"]
 
 # no shadows: software WebGL (headless browsers, remote desktops) renders far faster without
 _FLAT = {"cast_shadow": False, "receive_shadow": False}
-_TRACE_CHUNK = 32  # points per frozen trace chunk
+_TRACE_CHUNK = 64  # points per frozen trace chunk
+_TRACE_RGB = (220, 30, 30)
+_TRACE_STEP = 0.002  # m: a new trace point once the TCP has moved this far
 _TRACE_CHUNKS = 40  # chunks kept (older ones are removed)
 
 
@@ -90,6 +92,9 @@ class ArmScene:
         self._trace_live = None
         self._trace_count = 0
         self.q = np.array(robot.home, dtype=float)
+        self._shown_tcp: np.ndarray | None = None
+        self._shown_tool: np.ndarray | None = None
+        self._frames_key: tuple | None = None
 
     # -- arm ------------------------------------------------------------------------------------
     def link_poses(self, q: np.ndarray) -> np.ndarray:
@@ -99,7 +104,13 @@ class ArmScene:
     def show(self, q: np.ndarray, tool_pdl: np.ndarray | None = None) -> np.ndarray:
         """Put the arm at joints q (n,) rad; ``tool_pdl`` (4, 4) is $TOOL (flange → TCP),
         default the robot file's tool. Returns the TCP pose (4, 4) drawn."""
-        self.q = np.array(q, dtype=float)
+        q = np.array(q, dtype=float)
+        same_tool = (tool_pdl is None and self._shown_tool is None) or (
+            tool_pdl is not None and self._shown_tool is not None
+            and np.array_equal(tool_pdl, self._shown_tool))
+        if self._shown_tcp is not None and same_tool and np.array_equal(q, self.q):
+            return self._shown_tcp  # the arm stands still: send nothing
+        self.q = q
         frames = self.kin.link_frames(self.q)
         with self.server.atomic():
             for node, t in zip(self.links, frames, strict=True):
@@ -107,10 +118,16 @@ class ArmScene:
             tcp = (self.kin.flange(self.q) @ tool_pdl if tool_pdl is not None
                    else self.kin.tool(self.q))
             self.tool.wxyz, self.tool.position = wxyz_position(tcp)
+        self._shown_tcp = tcp
+        self._shown_tool = None if tool_pdl is None else np.array(tool_pdl)
         return tcp
 
     def set_frames(self, base: np.ndarray, uframe: np.ndarray) -> None:
-        """$BASE and $UFRAME poses (4, 4) in the world frame."""
+        """$BASE and $UFRAME poses (4, 4) in the world frame (sent only when they change)."""
+        key = (base.tobytes(), uframe.tobytes())
+        if key == self._frames_key:
+            return
+        self._frames_key = key
         self.base.wxyz, self.base.position = wxyz_position(base)
         self.uframe.wxyz, self.uframe.position = wxyz_position(uframe)
 
@@ -134,7 +151,7 @@ class ArmScene:
     def add_trace_point(self, p: np.ndarray) -> None:
         """Append the TCP position p (3,) m to the measured trace."""
         p = np.asarray(p, dtype=float)
-        if self._trace_points and np.linalg.norm(p - self._trace_points[-1]) < 1e-4:
+        if self._trace_points and np.linalg.norm(p - self._trace_points[-1]) < _TRACE_STEP:
             return
         self._trace_points.append(p)
         if len(self._trace_points) >= 2:
@@ -163,12 +180,11 @@ class ArmScene:
     def _segments(self, name: str, points: list[np.ndarray], old):
         pts = np.asarray(points, dtype=np.float32)
         seg = np.stack([pts[:-1], pts[1:]], axis=1)
-        if old is not None and len(old.points) == len(seg):
+        if old is not None:  # a property update of the existing node: cheaper than a new one
             old.points = seg
+            old.colors = np.broadcast_to(np.array(_TRACE_RGB, dtype=np.uint8), seg.shape)
             return old
-        if old is not None:
-            old.remove()
-        return self.server.scene.add_line_segments(name, seg, colors=(220, 30, 30),
+        return self.server.scene.add_line_segments(name, seg, colors=_TRACE_RGB,
                                                    thickness=2.5, thickness_units="screen")
 
     # -- work cell ------------------------------------------------------------------------------
