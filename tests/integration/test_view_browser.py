@@ -25,10 +25,10 @@ import pytest
 
 from tests.integration.conftest import PROGRAMS
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM = shutil.which("chromium")  # an executable one only (a bare host hides it)
 pytestmark = [
     pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).is_file(),
+    pytest.mark.skipif(CHROMIUM is None,
                        reason="Debian's chromium is not installed (apt-get install chromium)"),
 ]
 sync_api = pytest.importorskip("playwright.sync_api",
