@@ -31,6 +31,8 @@ everywhere in Python)::
       mass = 17.4                    # kg, > 0
       com = [-0.3638, 0.006, 0.2275] # m
       inertia = [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]   # kg·m² about the COM; positive definite
+      mesh = "meshes/link1.stl"      # optional: drawn instead of capsules (path relative to this
+                                     # file; metres, in the frame of joint i turned by q_i)
       [joint.motor]
       gear_ratio = 107.815           # motor turns per joint turn, > 0
       rotor_inertia = 200e-6         # kg·m², motor side
@@ -91,6 +93,7 @@ class JointSpec:
     viscous: float
     coulomb_pos: float
     coulomb_neg: float
+    mesh: str = ""  # optional visual mesh of the link (absolute path), in the link frame, m
 
 
 @dataclass(frozen=True)
@@ -137,7 +140,7 @@ _JOINT_KEYS = {
     "name", "d", "a", "alpha_deg", "offset_deg", "q_min_deg", "q_max_deg", "qd_max_deg_s",
     "qdd_max_deg_s2", "qddd_max_deg_s3", "link", "motor",
 }
-_LINK_KEYS = {"mass", "com", "inertia"}
+_LINK_KEYS = {"mass", "com", "inertia", "mesh"}
 _MOTOR_KEYS = {
     "gear_ratio", "rotor_inertia", "rated_torque", "peak_torque", "encoder_counts", "viscous",
     "coulomb",
@@ -273,7 +276,20 @@ def _joint(reader: _Reader) -> JointSpec:
         viscous=motor.number("viscous", non_negative=True),
         coulomb_pos=c[0],
         coulomb_neg=c[1],
+        mesh=_mesh_path(link),
     )
+
+
+def _mesh_path(link: _Reader) -> str:
+    """The link's optional visual mesh (STL, OBJ, PLY, GLB …), relative to the robot file."""
+    name = link.string("mesh", "")
+    if not name:
+        return ""
+    base = Path(link.source).parent if link.source not in ("", "<robot>") else Path.cwd()
+    path = (base / name).resolve()
+    if not path.is_file():
+        link.fail("mesh", "file not found", name)
+    return str(path)
 
 
 def parse_robot_text(text: str, source: str = "<robot>") -> RobotSpec:

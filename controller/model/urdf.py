@@ -14,6 +14,7 @@ gains and gravity (URDF assumes −9.81 m/s² along z).
 
 from __future__ import annotations
 
+from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -42,6 +43,8 @@ def _geometry(shape: Shape) -> str:
         return f'<cylinder radius="{_num(shape.radius)}" length="{_num(shape.length)}"/>'
     if shape.kind is ShapeKind.SPHERE:
         return f'<sphere radius="{_num(shape.radius)}"/>'
+    if shape.kind is ShapeKind.MESH:
+        return f"<mesh filename={quoteattr(Path(shape.mesh).as_uri())}/>"
     return f'<box size="{_vec(shape.size)}"/>'
 
 

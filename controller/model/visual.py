@@ -5,6 +5,7 @@ Each link is drawn in its *link frame*, the frame of the Pinocchio joint that mo
 along z by ``d_i`` and then along x by ``a_i`` to DH frame i, where the housing of joint i+1
 sits. Links are cylinders (capsules: cylinder plus end spheres) whose radius grows with the cube
 root of the link mass, scaled by the arm's reach, so a heavy upper arm looks heavier than a wrist.
+A link whose robot file names a ``mesh`` is drawn with that mesh instead of its capsule.
 
 The same record feeds the 3-D web view, the offscreen video renderer and the URDF export, so all
 three show the same arm. Poses are (4, 4) homogeneous transforms in metres.
@@ -27,6 +28,7 @@ class ShapeKind(Enum):
     CYLINDER = "cylinder"  # axis along the shape's local z, centred on its origin
     SPHERE = "sphere"
     BOX = "box"  # size (3,) edge lengths, centred
+    MESH = "mesh"  # a mesh file named by the robot file (``mesh``), vertices in metres
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +42,7 @@ class Shape:
     length: float = 0.0
     size: tuple[float, float, float] = (0.0, 0.0, 0.0)
     color: tuple[int, int, int] = (230, 120, 20)
+    mesh: str = ""  # MESH: the file (absolute path)
 
 
 @dataclass(frozen=True)
@@ -119,10 +122,19 @@ def visual_model(robot) -> VisualModel:
         for p0, p1 in ((origin, elbow), (elbow, end)):
             cyl = _cylinder_between(p0, p1, r, _ORANGE)
             if cyl is not None:
-                shapes.append(cyl)
+                if not joint.mesh:
+                    shapes.append(cyl)
                 segments.append((p0.copy(), p1.copy()))
-        for p in (elbow, end):
-            shapes.append(Shape(ShapeKind.SPHERE, _translation(p), radius=r, color=_ORANGE))
+        if joint.mesh:
+            # the robot file's mesh replaces the capsule; like the link's inertial data it is
+            # given in DH frame i, which sits at Tz(d)·Tx(a)·Rx(α) in the link frame
+            dh_i = np.eye(4)
+            dh_i[:3, :3] = pin.rpy.rpyToMatrix(joint.alpha, 0.0, 0.0)
+            dh_i[:3, 3] = end
+            shapes.append(Shape(ShapeKind.MESH, dh_i, mesh=joint.mesh, color=_ORANGE))
+        else:
+            for p in (elbow, end):
+                shapes.append(Shape(ShapeKind.SPHERE, _translation(p), radius=r, color=_ORANGE))
         if i == n:
             # flange disc at DH frame n, and the tool from the flange to the TCP
             flange = np.eye(4)

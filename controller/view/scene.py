@@ -78,6 +78,13 @@ class ArmScene:
                 elif s.kind is ShapeKind.SPHERE:
                     scene.add_icosphere(name, radius=s.radius, color=s.color, subdivisions=2,
                                         wxyz=wxyz, position=pos, **_FLAT)
+                elif s.kind is ShapeKind.MESH:
+                    import trimesh  # viser's own dependency
+
+                    mesh = trimesh.load(s.mesh, force="mesh")
+                    scene.add_mesh_simple(name, np.asarray(mesh.vertices, dtype=np.float32),
+                                          np.asarray(mesh.faces, dtype=np.uint32),
+                                          color=s.color, wxyz=wxyz, position=pos, **_FLAT)
                 else:
                     scene.add_box(name, dimensions=s.size, color=s.color, wxyz=wxyz,
                                   position=pos, **_FLAT)

@@ -167,3 +167,51 @@ def test_view_link_frames_equal_fk(server, name):
         assert np.abs(poses[-1] @ flange_in_last - robot.flange(q)).max() < TOL
         assert np.abs(_pose(scene.tool) - robot.fk(q)).max() < TOL
         assert np.abs(tcp - robot.fk(q)).max() < TOL
+
+
+def _robot_with_mesh(tmp_path, mesh_name: str = "meshes/forearm.stl"):
+    """planar2r's file with a mesh on link 2: a 0.4 × 0.06 × 0.06 m box made here."""
+    import trimesh
+    from vrc.controller.model import BUILTIN_DIR
+
+    (tmp_path / "meshes").mkdir(exist_ok=True)
+    box = trimesh.creation.box(extents=(0.4, 0.06, 0.06))
+    box.apply_translation((-0.2, 0.0, 0.0))  # in DH frame 2: from joint 2's axis to the tip
+    box.export(tmp_path / "meshes" / "forearm.stl")
+    text = (BUILTIN_DIR / "planar2r.toml").read_text()
+    head, sep, tail = text.partition("[[joint]]")
+    second = tail.split("[[joint]]")
+    second[1] = second[1].replace("  [joint.link]\n",
+                                  f'  [joint.link]\n  mesh = "{mesh_name}"\n', 1)
+    path = tmp_path / "meshy.toml"
+    path.write_text(head + sep + "[[joint]]".join(second))
+    return path
+
+
+def test_a_mesh_named_by_the_robot_file_is_drawn_and_exported(tmp_path, server):
+    from vrc.controller.view.scene import ArmScene
+
+    robot = load_robot(str(_robot_with_mesh(tmp_path)))
+    link2 = visual_model(robot).links[2]
+    meshes = [s for s in link2.shapes if s.kind is ShapeKind.MESH]
+    assert len(meshes) == 1 and meshes[0].mesh == str(tmp_path / "meshes" / "forearm.stl")
+    # placed in DH frame 2 (like the inertial data): at the end of the link's a
+    np.testing.assert_allclose(meshes[0].pose[:3, 3], [robot.spec.joints[1].a, 0.0, 0.0])
+    root = ET.fromstring(robot_urdf(robot))
+    assert [m.get("filename") for m in root.iter("mesh")] == [(tmp_path / "meshes" /
+                                                               "forearm.stl").as_uri()]
+    model = pin.buildModelFromXML(robot_urdf(robot))
+    q = np.array([0.3, -0.7])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    assert np.abs(data.oMf[model.getFrameId("tool")].homogeneous - robot.fk(q)).max() < TOL
+    scene = ArmScene(server, robot)
+    np.testing.assert_allclose(scene.show(q), robot.fk(q), atol=TOL)
+
+
+def test_a_missing_mesh_names_the_field(tmp_path):
+    from vrc.controller.errors import RobotFileError
+
+    path = _robot_with_mesh(tmp_path, "meshes/nosuch.stl")
+    with pytest.raises(RobotFileError, match=r"joint\[2\]\.link.*mesh.*file not found.*nosuch"):
+        load_robot(str(path))

@@ -122,14 +122,26 @@ def test_mp4_has_every_frame(pack_trace, tmp_path):
     assert int(frames) == len(frame_times(float(t[-1] - t[0]), 5.0))
 
 
-def test_replay_rejects_bad_input(pack_trace, tmp_path):
-    done = run_vrc("replay", str(pack_trace), "--video", str(tmp_path / "x.avi"))
-    assert done.returncode == 2 and "use a .gif or .mp4" in done.stderr
-    done = run_vrc("replay", str(pack_trace), "--robot", "planar2r", "--video",
-                   str(tmp_path / "x.gif"))
-    assert done.returncode == 2 and "a trace of a 6-joint arm" in done.stderr
-    done = run_vrc("replay", str(tmp_path / "none.csv"), "--video", str(tmp_path / "x.gif"))
-    assert done.returncode == 2 and "trace file not found" in done.stderr
-    done = run_vrc("replay", str(pack_trace))
-    assert done.returncode == 2 and "--view" in done.stderr
-    assert "Traceback" not in done.stderr
+def _main(capsys, *argv: str) -> tuple[int, str]:
+    from vrc.controller.cli import main
+
+    code = main(list(argv))
+    return code, capsys.readouterr().err
+
+
+def test_replay_rejects_bad_input(pack_trace, tmp_path, capsys):
+    code, err = _main(capsys, "replay", str(pack_trace), "--video", str(tmp_path / "x.avi"))
+    assert code == 2 and "use a .gif or .mp4" in err
+    code, err = _main(capsys, "replay", str(pack_trace), "--robot", "planar2r", "--video",
+                      str(tmp_path / "x.gif"))
+    assert code == 2 and "a trace of a 6-joint arm" in err
+    code, err = _main(capsys, "replay", str(tmp_path / "none.csv"), "--video",
+                      str(tmp_path / "x.gif"))
+    assert code == 2 and "trace file not found" in err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0.0,1.0\n")
+    code, err = _main(capsys, "replay", str(bad), "--video", str(tmp_path / "x.gif"))
+    assert code == 2 and "no column" in err
+    code, err = _main(capsys, "replay", str(pack_trace))
+    assert code == 2 and "--view" in err
+    assert "Traceback" not in err
