@@ -1,0 +1,136 @@
+"""The live view and the replay view without a browser: what the page is sent (node poses, the
+status panel, the frames) for a given controller state or trace row; the served pendant."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from vrc.controller.model import load_robot
+from vrc.controller.model.euler import pose_from_pdl
+
+pytest.importorskip("viser")
+
+from vrc.controller.view.live import ArmSnapshot, LiveView, snapshot_of
+
+
+def _pose(handle) -> np.ndarray:
+    w, x, y, z = (float(v) for v in handle.wxyz)
+    t = np.eye(4)
+    t[:3, :3] = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    t[:3, 3] = np.asarray(handle.position, dtype=float)
+    return t
+
+
+@pytest.fixture
+def view():
+    v = LiveView(load_robot("puma560"), 0, "test")
+    yield v
+    v.close()
+
+
+def test_render_sends_the_measured_arm_frames_and_status(view):
+    robot = view.robot
+    q = np.radians([10.0, 30.0, -120.0, 5.0, -60.0, 20.0])
+    q_ref = q + np.radians([0.5, -0.25, 0.0, 0.0, 0.0, 0.0])
+    base = pose_from_pdl(100.0, -50.0, 0.0, 90.0, 0.0, 0.0)
+    uframe = pose_from_pdl(600.0, 0.0, 200.0, 0.0, 0.0, 0.0)
+    tool = pose_from_pdl(0.0, 0.0, 120.0, 0.0, 0.0, 0.0)
+    snap = ArmSnapshot(t=1.25, q=q, q_ref=q_ref, state="RUNNING", program="pack", line=9,
+                       override=40.0, bus_load=0.495, base=base, uframe=uframe, tool=tool,
+                       outputs={"$DOUT[1]": True})
+    view.render(snap)
+    scene = view.scene
+    assert np.abs(_pose(scene.base) - base).max() < 1e-9
+    assert np.abs(_pose(scene.uframe) - uframe).max() < 1e-9
+    # $TOOL is the PDL2 TCP: flange · $TOOL (the robot file's own tool is not applied twice)
+    assert np.abs(_pose(scene.tool) - robot.flange(q) @ tool).max() < 1e-9
+    assert np.abs(_pose(scene.links[-1]) - scene.kin.link_frames(q)[-1]).max() < 1e-12
+    text = view.status.content
+    assert "**RUNNING**" in text and "**pack**" in text and "line **9**" in text
+    assert "ovr 40 %" in text and "bus load 49.5 %" in text and "`$DOUT[1]=1`" in text
+    rows = dict(re.findall(r"^\| (J\d) \| (-?\d+\.\d\d) \|", text, flags=re.M))
+    assert rows == {f"J{i + 1}": f"{v:.2f}" for i, v in enumerate(np.degrees(q))}
+    # following error = reference − measured, in degrees
+    assert re.search(r"^\| J1 \| 10\.00 \| \+0\.500 \|$", text, flags=re.M)
+    assert re.search(r"^\| J2 \| 30\.00 \| -0\.250 \|$", text, flags=re.M)
+
+
+def test_snapshot_of_a_unit_carries_its_plan_and_frames():
+    from vrc.controller.unit import ControlUnit, RunOptions
+
+    unit = ControlUnit(RunOptions(), write=lambda _t: None)
+    try:
+        unit.ensure_runtime()
+        unit.drives_on()
+        from vrc.interpreter.values import Position
+
+        unit.runtime.sysvars["$UFRAME"] = Position(500.0, 0.0, 100.0, 0.0, 0.0, 0.0, "")
+        snap = snapshot_of(unit)
+        assert (snap.state == "READY" and snap.plan == () and snap.bus_load is None) or \
+            snap.bus_load >= 0
+        np.testing.assert_allclose(snap.q, unit.q)
+        np.testing.assert_allclose(snap.uframe, pose_from_pdl(500.0, 0.0, 100.0, 0, 0, 0))
+        # a queued move shows up as a planned path from where the arm is to the target
+        from vrc.controller.motion import Termination
+        from vrc.planner.joint import plan_ptp
+
+        target = unit.q + np.radians([20.0, 0, 0, 0, 0, 0])
+        unit.queue.submit(plan_ptp(unit.robot, unit.q, target), None, Termination())
+        snap = snapshot_of(unit)
+        assert len(snap.plan) == 1
+        view = LiveView(unit.robot, 0, "test")
+        try:
+            points = view._plan_points(snap.plan)
+            np.testing.assert_allclose(points[0], unit.robot.fk(unit.q)[:3, 3], atol=1e-9)
+            np.testing.assert_allclose(points[-1], unit.robot.fk(target)[:3, 3], atol=1e-9)
+        finally:
+            view.close()
+    finally:
+        unit.close()
+
+
+def test_replay_view_shows_trace_rows_and_jumps_to_a_line(tmp_path):
+    from vrc.controller.view.replay import ReplayView
+
+    robot = load_robot("puma560")
+    n = 50
+    t = np.arange(n) * 0.004
+    q = robot.home + np.outer(np.linspace(0, 1, n), np.radians([30, -10, 5, 0, 20, 0]))
+    tcp = np.array([robot.fk(x)[:3, 3] for x in q])
+    trace = {"t": t, "x": tcp[:, 0], "y": tcp[:, 1], "z": tcp[:, 2],
+             "line": np.where(np.arange(n) < 20, 5.0, 7.0)}
+    for i in range(6):
+        trace[f"q{i + 1}"] = q[:, i]
+        trace[f"qd{i + 1}"] = q[:, i] + 0.001
+    view = ReplayView(robot, trace, 0, "replay")
+    try:
+        k = view.show_at(0.1)
+        assert k == 25
+        frames = view.scene.kin.link_frames(q[25])
+        assert np.abs(_pose(view.scene.links[-1]) - frames[-1]).max() < 1e-9
+        assert np.abs(_pose(view.scene.tool) - robot.fk(q[25])).max() < 1e-9
+        assert "line **7**" in view.status.content
+        view.jump.value = "7"
+        view._jump()
+        assert view.shown_row == 20 and float(view.slider.value) == pytest.approx(t[20])
+    finally:
+        view.close()
+
+
+def test_served_pendant_takes_terminal_lines_and_announces_the_page():
+    done = subprocess.run([sys.executable, "-m", "vrc.controller.cli", "pendant", "--view", "0"],
+                          input="jog J2 -\nstatus\nquit\n", capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"view: http://127\.0\.0\.1:\d+/", done.stderr)
+    assert "vrc> jog J2 -" in done.stdout
+    status = [line for line in done.stdout.splitlines() if line.startswith("drives ON")]
+    joints = [float(v) for v in status[-1].split("| J")[1].split("|")[0].split()]
+    # a jog ends within JNT_COARSE (0.1°) of its target: J2 from 45° by the 5° step
+    np.testing.assert_allclose(joints, [0.0, 40.0, -135.0, 0.0, -90.0, 0.0], atol=0.11)
+    assert "(viser)" not in done.stdout and "Websocket" not in done.stdout
