@@ -195,9 +195,9 @@ class ArmScene:
                                                    thickness=2.5, thickness_units="screen")
 
     # -- work cell ------------------------------------------------------------------------------
-    def show_cell(self, cell) -> int:
+    def show_cell(self, cell) -> dict:
         """Draw a work cell's obstacles and surfaces (see :mod:`controller.view.cell_display`);
-        returns how many solids were drawn."""
+        returns {name: scene node handle} of what was drawn."""
         from vrc.controller.view.cell_display import draw_cell
 
         return draw_cell(self.server.scene, cell, "/world/base/cell")

@@ -134,3 +134,30 @@ def test_served_pendant_takes_terminal_lines_and_announces_the_page():
     # a jog ends within JNT_COARSE (0.1°) of its target: J2 from 45° by the 5° step
     np.testing.assert_allclose(joints, [0.0, 40.0, -135.0, 0.0, -90.0, 0.0], atol=0.11)
     assert "(viser)" not in done.stdout and "Websocket" not in done.stdout
+
+
+def test_work_cell_solids_are_drawn_where_the_cell_says(view):
+    """Stand-in records with the work-cell module's field names (the module is another part)."""
+    from types import SimpleNamespace as NS
+
+    kind = lambda v: NS(value=v)  # noqa: E731
+    rot = pose_from_pdl(0, 0, 0, 30.0, 0.0, 0.0)[:3, :3]
+    cell = NS(obstacles=[
+        NS(name="ball", kind=kind("sphere"), center=np.array([0.7, -0.15, 0.7]), radius=0.04),
+        NS(name="crate", kind=kind("box"), center=np.array([0.5, 0.4, 0.1]), rotation=rot,
+           half=np.array([0.1, 0.2, 0.1])),
+        NS(name="post", kind=kind("capsule"), a=np.array([0.3, -0.5, 0.0]),
+           b=np.array([0.3, -0.5, 0.6]), radius=0.05)],
+        surfaces=[NS(name="table", kind=kind("plane"), point=np.array([0.5, 0.0, 0.2]),
+                     normal=np.array([0.0, 0.0, 1.0]))])
+    nodes = view.scene.show_cell(cell)
+    assert set(nodes) == {"ball", "crate", "post", "table"}
+    ball = nodes["ball"]
+    np.testing.assert_allclose(ball.position, [0.7, -0.15, 0.7])
+    crate = _pose(nodes["crate"])
+    np.testing.assert_allclose(crate[:3, :3], rot, atol=1e-12)
+    post = _pose(nodes["post"])
+    np.testing.assert_allclose(post[:3, 3], [0.3, -0.5, 0.3])
+    np.testing.assert_allclose(post[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
+    table = _pose(nodes["table"])
+    np.testing.assert_allclose(table[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
