@@ -1,7 +1,7 @@
 """The live view of a running control unit: a viser page on 127.0.0.1, fed by a sampler thread.
 
 The control loop never calls into the view. A daemon thread wakes at the display rate (≤ 30 Hz,
-lower when one update costs more than :data:`MAX_DUTY` of the frame period),
+lower while the view's threads use more than :data:`MAX_DUTY` of the wall time),
 reads a :class:`ArmSnapshot` of the unit (plain attribute reads: the loop replaces its arrays
 each cycle instead of writing into them) and updates the page; with no browser connected it
 reads nothing and sends nothing. Kinematics for drawing run on the view's own Pinocchio data
@@ -25,7 +25,7 @@ __all__ = ["MAX_RATE_HZ", "ArmSnapshot", "LiveView", "open_server", "snapshot_of
            "status_markdown"]
 
 MAX_RATE_HZ = 30.0
-MAX_DUTY = 0.03  # share of wall time the view's sampler may spend updating the page
+MAX_DUTY = 0.03  # share of wall time the view's threads may spend (sampler + server)
 SWITCH_INTERVAL_S = 0.001
 _PATH_SAMPLES = 120  # points per planned trajectory
 
@@ -133,6 +133,21 @@ def open_server(port: int, title: str):
     return server
 
 
+def _thread_cpu_clock(ident: int | None):
+    """The CPU-time clock of a thread (Linux), or None where there is none."""
+    try:
+        return time.pthread_getcpuclockid(ident)
+    except (AttributeError, OSError, TypeError):
+        return None
+
+
+def _others_cpu(main_clock) -> float | None:
+    """CPU seconds of the process's threads other than the control loop's (None: unknown)."""
+    if main_clock is None:
+        return None
+    return time.process_time() - time.clock_gettime(main_clock)
+
+
 class LiveView:
     """A page showing ``robot`` as :meth:`attach`'s source says, at ``rate_hz`` (≤ 30).
 
@@ -153,6 +168,8 @@ class LiveView:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.frames = 0  # updates sent (for tests and the bench)
+        self.rate_hz = 1.0 / self.period  # the display rate in force
+        self._main_ident = threading.main_thread().ident
         self.last: ArmSnapshot | None = None
 
     @property
@@ -166,19 +183,29 @@ class LiveView:
         self._thread.start()
 
     def _loop(self) -> None:
+        # The display rate gives way when the view is expensive (slow or busy machine): the CPU
+        # of every thread but the control loop's (this sampler, viser's server and its workers)
+        # is kept at about MAX_DUTY of the wall time, so the control loop keeps the rest.
+        main_clock = _thread_cpu_clock(self._main_ident)
+        period = self.period
         next_at = time.perf_counter()
-        cost = 0.0  # smoothed CPU seconds of one update on this thread
+        mark = (next_at, _others_cpu(main_clock))
         while not self._stop.is_set():
-            # the display rate gives way when updates are expensive (slow or busy machine): the
-            # thread holds the GIL for at most MAX_DUTY of the wall time, so the control loop
-            # keeps >= 97 % of it
-            next_at += max(self.period, cost / MAX_DUTY)
+            next_at += period
             delay = next_at - time.perf_counter()
             if delay < 0:  # fell behind (busy machine): skip frames, never queue them
                 next_at = time.perf_counter()
                 delay = 0.0
             if self._stop.wait(delay):
                 break
+            now, others = time.perf_counter(), _others_cpu(main_clock)
+            if now - mark[0] >= 0.25 and others is not None:
+                # proportional: the period scales with the measured share over the target
+                share = (others - mark[1]) / (now - mark[0])
+                factor = min(max(share / MAX_DUTY, 0.7), 4.0)
+                period = min(max(period * factor, self.period), 2.0)
+                mark = (now, others)
+            self.rate_hz = 1.0 / period
             if not self.server.get_clients():
                 continue  # nobody is looking: read nothing, send nothing
             try:
@@ -186,9 +213,7 @@ class LiveView:
             except Exception:  # the unit may be between states; the next frame will do
                 continue
             if snap is not None:
-                cpu0 = time.thread_time()
                 self.render(snap)
-                cost = 0.8 * cost + 0.2 * (time.thread_time() - cpu0)
 
     def render(self, snap: ArmSnapshot) -> None:
         """Update the page from one snapshot."""
