@@ -46,7 +46,7 @@ def execute(args: argparse.Namespace) -> int:
     if args.output is not None:
         raise UsageError("-o/--output goes with export-urdf")
     rows = []
-    for name in args.files or builtin_names():
+    for name in args.files or builtin_names(closed_chains=True):
         robot = load_robot(name)
         spec = robot.spec
         rows.append({
