@@ -119,6 +119,8 @@ class RunOptions:
     blocked_after: float = 10.0  # s without any possible progress → blocked
     inject: tuple[Injection, ...] = ()
     bus: str = "lockstep"  # or "virtual[:NAME]", "socketcan:CHANNEL" (threaded, real time)
+    fidelity: str = "full"  # or "ideal": a perfect servo (controller/ideal.py), no bus or drives
+    statement_cost_us: float = 20.0  # controller interpreter time per statement (interpreter_time)
     cell: Path | None = None  # work cell file (obstacles, contact surfaces, commanded force)
 
 
@@ -149,6 +151,7 @@ class RunSummary:
     moves: int
     io_changes: int
     trace_rows: int = 0
+    fidelity: str = "full"
     task_report: str = ""  # the task-space laws' line (singularities, clearance, contact force)
 
     def to_json(self) -> str:
@@ -157,8 +160,9 @@ class RunSummary:
 
     def to_text(self) -> str:
         """The human-readable summary."""
+        control = "ideal (perfect servo)" if self.fidelity == "ideal" else self.control
         lines = [
-            f"program {self.program} on {self.robot}, control {self.control}: "
+            f"program {self.program} on {self.robot}, control {control}: "
             f"{self.status} (exit {self.exit_code})",
         ]
         if self.message:
@@ -213,6 +217,17 @@ class ControlUnit:
             self.law = ControlLaw.parse(options.control)
         except ValueError as exc:
             raise UsageError(f"--control: {exc}") from None
+        if options.fidelity not in ("full", "ideal"):
+            raise UsageError(f"--fidelity: full or ideal, got {options.fidelity!r}")
+        if options.fidelity == "ideal":
+            for given, what in ((options.bus != "lockstep", "--bus"),
+                                (options.can_log is not None, "--can-log"),
+                                (bool(options.inject), "--inject")):
+                if given:
+                    raise UsageError(f"{what} needs the bus and drives: not with --fidelity ideal")
+        if not options.statement_cost_us > 0:
+            raise UsageError(
+                f"--statement-cost: must be positive, got {options.statement_cost_us:g}")
         if not 1.0 <= options.override <= 100.0:
             raise UsageError(f"--override: must be within 1..100 %, got {options.override:g}")
         self.scenario = load_scenario(options.io_file) if options.io_file else IoScenario()
@@ -261,7 +276,13 @@ class ControlUnit:
 
     # -- building -------------------------------------------------------------------------------
     def _make_servo(self):
-        """The servo layer on the configured bus: lock-step (default) or a live interface."""
+        """The servo layer on the configured bus: lock-step (default) or a live interface, or
+        the perfect servo of ``--fidelity ideal`` (one cycle per interpolation tick)."""
+        if self.options.fidelity == "ideal":
+            from vrc.controller.ideal import IdealServo
+
+            return IdealServo(self.robot, plant=self.plant,
+                              cycle_s=1.0 / self.options.interpolation_hz)
         if self.options.bus == "lockstep":
             world = self.cell_monitor.contact if self.cell_monitor else None
             try:
@@ -361,7 +382,7 @@ class ControlUnit:
         from vrc.interpreter.parser import parse
         from vrc.interpreter.runtime import Runtime
 
-        self.runtime = Runtime(self.arm, self.io)
+        self.runtime = Runtime(self.arm, self.io, budget=self._statement_budget())
         self.runtime.on_write = self._on_write
         self.runtime.on_cycle = self._on_cycle
         self.runtime.load(parse("PROGRAM pendant\nBEGIN\nEND pendant\n", "<pendant>"))
@@ -373,6 +394,13 @@ class ControlUnit:
 
         self.runtime, self.program_name, self.sources = load_program(
             program, vars_file, self.arm, self.io, self._on_write, self._on_cycle)
+        self.runtime.budget = self._statement_budget()
+
+    def _statement_budget(self) -> int:
+        """Loop iterations per interpolation tick, from the interpreter's statement cost."""
+        from vrc.controller.interpreter_time import statement_budget
+
+        return statement_budget(self._tick_s, self.options.statement_cost_us * 1e-6)
 
     def start_program(self) -> None:
         """Activate the loaded program."""
@@ -630,6 +658,7 @@ class ControlUnit:
             bus_load_percent=round(load, 2), bus_cycle_ms=self.cycle_s * 1e3,
             moves=len(self.arm.requests), io_changes=len(self.io.changes),
             trace_rows=self._trace.rows if self._trace is not None else 0,
+            fidelity=self.options.fidelity,
             task_report=self._task_report(),
         )
 

@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from vrc.controller.commands.choices import LAWS
 from vrc.controller.commands.run import DEFAULT_VIEW_PORT, port_number, show_cell_beside
-from vrc.controller.servo import ControlLaw
 
 HELP = "virtual teach pendant: jog, teach, run, hold, I/O, typed PDL2 statements, lead-through"
 
@@ -15,8 +15,8 @@ HELP = "virtual teach pendant: jog, teach, run, hold, I/O, typed PDL2 statements
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="puma560")
     parser.add_argument("--program", type=Path, metavar="FILE.pdl")
-    parser.add_argument("--control", default="decentralized",
-                        choices=[law.value for law in ControlLaw])
+    parser.add_argument("--control", default="decentralized", choices=LAWS, metavar="LAW",
+                        help="servo law: %(choices)s")
     parser.add_argument("--io", type=Path, metavar="FILE", help="I/O scenario")
     parser.add_argument("--no-drives", action="store_true", help="start with the drives off")
     parser.add_argument("--view", nargs="?", const=DEFAULT_VIEW_PORT, type=port_number,

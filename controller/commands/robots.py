@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 from vrc.controller.errors import UsageError
-from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
 
 HELP = ("list the built-in robots (DOF, reach, payload, source), validate robot files, or "
         "'export-urdf NAME' a URDF")
@@ -24,6 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _export_urdf(args: argparse.Namespace) -> int:
+    from vrc.controller.model import load_robot
     from vrc.controller.model.urdf import robot_urdf
 
     if len(args.files) != 2:
@@ -45,6 +45,8 @@ def execute(args: argparse.Namespace) -> int:
         return _export_urdf(args)
     if args.output is not None:
         raise UsageError("-o/--output goes with export-urdf")
+    from vrc.controller.model import DEFAULT_ROBOT, builtin_names, load_robot
+
     rows = []
     for name in args.files or builtin_names(closed_chains=True):
         robot = load_robot(name)

@@ -39,6 +39,7 @@ from vrc.controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, bui
 from vrc.controller.master.supervision import Fault, FaultKind, HeartbeatConsumer, decode_emcy
 from vrc.controller.servo.laws import JointFeedback, ServoCommand
 from vrc.drives.axis import AxisParams, Scaling
+from vrc.drives.bus import LockstepBus, LockstepFrame
 from vrc.drives.cia402 import (
     COB_NMT,
     COB_SYNC,
@@ -56,7 +57,7 @@ from vrc.drives.cia402 import (
     cob_tpdo,
     decode_state,
 )
-from vrc.drives.eds import EDS_PATH
+from vrc.drives.eds import load_od
 
 
 class MasterState(Enum):
@@ -206,11 +207,13 @@ class CanopenMaster:
         self.network = canopen.Network(bus)
         self.nodes: dict[int, canopen.RemoteNode] = {}
         for node in config.node_ids:
-            remote = canopen.RemoteNode(node, str(EDS_PATH))
+            remote = canopen.RemoteNode(node, load_od(node))  # the EDS parsed once per process
             remote.sdo.RESPONSE_TIMEOUT = 0.3
             self.network.add_node(remote)
             self.nodes[node] = remote
         self._notifier: can.Notifier | None = None
+        # On the lock-step bus frames need not be python-can messages (drives/bus.py).
+        self._frame = LockstepFrame if isinstance(bus, LockstepBus) else _message
         if hasattr(bus, "set_receive_callback"):
             bus.set_receive_callback(self._on_frame)
             self.threaded = False
@@ -413,8 +416,7 @@ class CanopenMaster:
                 f"node {node}: no SDO answer reading {index:#06x}:{sub} ({exc})") from None
 
     def _nmt(self, command: NmtCommand, node: int) -> None:
-        self.bus.send(can.Message(arbitration_id=COB_NMT, data=bytes([int(command), node]),
-                                  is_extended_id=False))
+        self.bus.send(self._frame(COB_NMT, bytes([int(command), node]), False))
 
     def _wait(self, done: Callable[[], bool], timeout: float) -> None:
         """Threaded buses: poll ``done`` up to ``timeout`` s (lock-step: already decided)."""
@@ -450,7 +452,7 @@ class CanopenMaster:
         self.cycle += 1
         self._received = 0
         self._all_in.clear()
-        self.bus.send(can.Message(arbitration_id=COB_SYNC, data=b"", is_extended_id=False))
+        self.bus.send(self._frame(COB_SYNC, b"", False))
         if self.heartbeat_period > 0 and self.state is not MasterState.INIT:
             self._produce_heartbeat()
 
@@ -462,9 +464,8 @@ class CanopenMaster:
             return
         self._hb_next = (now if self._hb_next is None else max(self._hb_next, now - 1e-9)) \
             + self.heartbeat_period
-        self.bus.send(can.Message(arbitration_id=0x700 + (self.config.master_node & 0x7F),
-                                  data=bytes([int(NmtState.OPERATIONAL)]),
-                                  is_extended_id=False))
+        self.bus.send(self._frame(0x700 + (self.config.master_node & 0x7F),
+                                  bytes([int(NmtState.OPERATIONAL)]), False))
 
     def feedback(self) -> CycleFeedback:
         """Decode this cycle's TPDOs and supervise: a missing TPDO, an expired heartbeat or a
@@ -531,7 +532,7 @@ class CanopenMaster:
         for frame in self.encode(cmd):
             send(frame)
 
-    def encode(self, cmd: ServoCommand | None) -> list[can.Message]:
+    def encode(self, cmd: ServoCommand | None) -> list[can.Message | LockstepFrame]:
         """This cycle's RPDO frames: the law's set-points while ENABLING or RUNNING, else the
         measured position with zero torque; the controlword follows the master's state."""
         cw = self._cw
@@ -566,19 +567,17 @@ class CanopenMaster:
         image = {"cw": cw, "position": counts, "torque": torque, "torque_offset": torque,
                  "velocity_offset": velocity}
         frames = []
-        message = can.Message
+        frame = self._frame
         for g in self._tx_groups:
             # Axis-major interleave of the fields, the order of the joined payloads.
             values = [v for row in zip(*[image[f] for f in g.fields], strict=True) for v in row]
             data = g.codec.pack(*values)
             if g.shared:
-                frames.append(message(arbitration_id=g.cob_ids[0], data=data,
-                                      is_extended_id=False, is_fd=g.fd, bitrate_switch=g.fd))
+                frames.append(frame(g.cob_ids[0], data, g.fd))
                 continue
             size = g.size
             for i, cob in enumerate(g.cob_ids):
-                frames.append(message(arbitration_id=cob, data=data[i * size:(i + 1) * size],
-                                      is_extended_id=False, is_fd=g.fd, bitrate_switch=g.fd))
+                frames.append(frame(cob, data[i * size:(i + 1) * size], g.fd))
         return frames
 
     # ------------------------------------------------------------------ end
@@ -607,6 +606,12 @@ class CanopenMaster:
 
 
 _decode_state = functools.lru_cache(maxsize=1024)(decode_state)
+
+
+def _message(cob_id: int, data: bytes, fd: bool) -> can.Message:
+    """A python-can message of a standard-id frame (FD with bit-rate switch when ``fd``)."""
+    return can.Message(arbitration_id=cob_id, data=data, is_extended_id=False, is_fd=fd,
+                       bitrate_switch=fd)
 
 
 def _repeat(codec: struct.Struct, n: int) -> struct.Struct:
