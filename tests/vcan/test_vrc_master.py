@@ -146,8 +146,13 @@ def test_vrc_run_can_log_matches_candump(vcan0, candump, sniffer, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "moved" in proc.stderr
     path = candump.stop(sniffer)
-    dumped = [key(m) for m in can.LogReader(str(path)) if m.arbitration_id != candump.probe_id]
-    ours = [key(m) for m in can.LogReader(str(own_log))]
+    # Compared in the order of the kernel's time stamps (one per frame, the same in every
+    # socket that receives it): on a 2-CPU guest, vcan hands frames sent from two CPUs to the
+    # sockets through per-CPU queues, so a reader may see a request after its own answer
+    # (seen: candump printed an SDO response 2 µs before the request it answers).
+    dumped = [key(m) for m in sorted(can.LogReader(str(path)), key=lambda m: m.timestamp)
+              if m.arbitration_id != candump.probe_id]
+    ours = [key(m) for m in sorted(can.LogReader(str(own_log)), key=lambda m: m.timestamp)]
     assert len(ours) > 100
     assert ours == dumped
     ids = [cob for cob, _ in ours]
