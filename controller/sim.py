@@ -155,6 +155,9 @@ class ServoSim:
     servo: ServoLaw | None = None
     #: called for every frame on the bus from the first boot-up on (e.g. a ``can.Logger``)
     listeners: list = field(default_factory=list)
+    #: drive loops and plant in compiled code (None: when numba is installed; False: the
+    #: pure-Python reference)
+    compiled: bool | None = None
     #: the work cell (obstacles, contact surfaces, commanded force) of the task-space laws
     cell: object | None = None
     #: a world acting on the plant (``drives.plant.ExternalForce``, e.g. the cell's contact)
@@ -201,7 +204,7 @@ class ServoSim:
         n = self.robot.dof
         self.system = DriveSystem(
             drive_bus, self.params, dynamics=self.plant, q0=np.asarray(q0, float),
-            inner_rate_hz=self.inner_rate_hz, can_fd=self.profile.fd,
+            inner_rate_hz=self.inner_rate_hz, can_fd=self.profile.fd, compiled=self.compiled,
         )
         if self.world is not None:
             self.system.plant.set_external_force(self.world)

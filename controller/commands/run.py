@@ -7,8 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from vrc.controller.commands.choices import LAWS
 from vrc.controller.errors import UsageError
-from vrc.controller.servo import ControlLaw
 
 HELP = "run a PDL2 program end to end (interpreter, planner, servo, CANopen drives, plant)"
 
@@ -17,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("program", type=Path, metavar="PROGRAM.pdl")
     parser.add_argument("--robot", default="puma560", help="built-in robot or .toml file")
     parser.add_argument("--control", default="decentralized",
-                        choices=[law.value for law in ControlLaw], help="servo law")
+                        choices=LAWS, metavar="LAW", help="servo law: %(choices)s")
     parser.add_argument("--vars", type=Path, metavar="FILE",
                         help="variable file (default: PROGRAM.var beside the program)")
     parser.add_argument("--io", type=Path, metavar="FILE",
@@ -38,6 +38,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="bus traffic log: .log (candump), .asc or .blf")
     parser.add_argument("--bus", default="lockstep", metavar="lockstep|virtual|socketcan:CH",
                         help="CAN interface (default lockstep: deterministic, in-process)")
+    parser.add_argument("--fidelity", choices=("full", "ideal"), default="full",
+                        help="full: servo, CANopen drives and plant (default); ideal: a perfect "
+                             "servo (the arm is where the plan says), for cycle-time studies")
+    parser.add_argument("--statement-cost", type=_positive_float, default=20.0, metavar="US",
+                        help="controller interpreter time per PDL2 statement in µs: a busy "
+                             "loop runs tick/cost iterations per 10 ms tick (default 20)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     parser.add_argument("--inject", action="append", default=[], type=_injection,
                         metavar="KIND:NODE@S",
@@ -144,6 +150,7 @@ def execute(args: argparse.Namespace) -> int:
         io_file=_companion(program, args.io, ".io.toml"),
         cycles=args.cycles, until=args.until, override=args.override, realtime=args.realtime,
         trace=trace, can_log=args.can_log, inject=tuple(args.inject), bus=args.bus,
+        fidelity=args.fidelity, statement_cost_us=args.statement_cost,
         cell=_companion(program, args.cell, ".cell.toml"),
     )
     out = sys.stderr if args.json else sys.stdout
