@@ -19,7 +19,8 @@ EXIT_PROGRAM_ERROR = 1
 EXIT_USAGE = 2
 EXIT_FAULT = 3
 
-COMMANDS: tuple[str, ...] = ("run", "check", "pendant", "robots", "bench", "servo", "drives")
+COMMANDS: tuple[str, ...] = ("run", "check", "pendant", "robots", "bench", "servo", "drives",
+                             "replay")
 
 
 def _load_commands() -> dict[str, object]:
