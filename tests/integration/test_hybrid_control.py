@@ -14,11 +14,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from vrc.controller.cell import parse_cell
-from vrc.controller.contact import PenaltyContact
 from vrc.controller.model import load_robot
-from vrc.controller.servo import ControlLaw
 from vrc.controller.servo.reference import PlannedReference
-from vrc.controller.sim import ServoSim
+from vrc.controller.task_scenarios import run_hybrid
 from vrc.planner import Interpolation, JointState, Move, plan_move
 
 CENTER, RADIUS = np.array([0.5, 0.0]), 0.25  # the seed's circle: centre (l0, 0), radius l3
@@ -49,19 +47,7 @@ def _on_circle(phi):
 
 
 def _hybrid_run(robot, cell, reference, model=None):
-    contact = PenaltyContact(robot, cell.contact_surface)
-    sim = ServoSim(robot, ControlLaw.HYBRID, cell=cell, world=contact, model=model)
-    law = sim.servo
-    sim.probes = {
-        "f_n": lambda: contact.normal_force, "lam": lambda: law.lam,
-        "tau_n": lambda: law.tau_normal.copy(),
-        "phi": lambda: getattr(law, "phi", 0.0), "phi_d": lambda: getattr(law, "phi_d", 0.0),
-        "e_t": lambda: getattr(law, "tangent_error", 0.0),
-    }
-    try:
-        run = sim.run(reference, extra_s=0.2)
-    finally:
-        sim.close()
+    run = run_hybrid(robot, cell, reference, model=model)
     assert run.faults == ()
     return run
 
