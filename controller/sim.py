@@ -120,6 +120,41 @@ class ServoRun:
         return self.simulated_s / self.cpu_s if self.cpu_s > 0 else math.inf
 
 
+@dataclass(frozen=True)
+class JointBlock:
+    """The references of ``k`` consecutive bus cycles: ``q`` rad, ``qd`` rad/s, ``qdd`` rad/s²,
+    each (k, n); row ``j`` is what :meth:`ServoSim.cycle` would get as a
+    :class:`JointReference` at the block's ``j``-th cycle."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def row(self, j: int) -> JointReference:
+        """Cycle ``j``'s reference."""
+        return JointReference(self.q[j], self.qd[j], self.qdd[j])
+
+
+@dataclass(frozen=True)
+class ServoBlock:
+    """What :meth:`ServoSim.run_block` did: ``cycles`` bus cycles run (the first ones of the
+    block; fewer than asked when it stopped early), and per cycle run, rows (cycles, n): the
+    feedback ``q`` rad and ``qd`` rad/s the master decoded (``CycleFeedback.q``/``.qd``), the
+    commanded torque ``tau`` N·m (``ServoCommand.torque``) and the plant's joint torque
+    ``tau_joint`` N·m after the cycle (``DriveSystem.tau_joint``); ``time`` (cycles,) s the drive
+    system's clock after each cycle."""
+
+    cycles: int
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    tau_joint: np.ndarray
+    time: np.ndarray
+
+
 @dataclass
 class ServoSim:
     """A robot arm under ``law``: drives + plant (``plant``, default the robot itself) on a
@@ -252,6 +287,26 @@ class ServoSim:
         master.command(cmd)
         self.system.advance(self.profile.cycle_s)
         return fb, cmd
+
+    def run_block(self, ref_cmd: JointBlock, ref_pos: np.ndarray) -> ServoBlock:
+        """Run up to ``len(ref_cmd)`` whole bus cycles, cycle ``j`` with the command reference
+        ``ref_cmd.row(j)`` and the CSP target ``ref_pos[j]`` ((k, n) rad): the same as that many
+        :meth:`cycle` calls, ending early after the first cycle at whose end the master is no
+        longer RUNNING or has recorded a new fault (the caller then goes on cycle by cycle)."""
+        master, system = self.master, self.system
+        k, n = len(ref_cmd), self.robot.dof
+        q, qd = np.empty((k, n)), np.empty((k, n))
+        tau, tau_joint, times = np.empty((k, n)), np.empty((k, n)), np.empty(k)
+        faults = len(master.faults)
+        done = 0
+        for j in range(k):
+            fb, cmd = self.cycle(ref_cmd.row(j), JointReference(ref_pos[j], None, None))
+            q[j], qd[j], tau[j] = fb.q, fb.qd, cmd.torque
+            tau_joint[j], times[j] = system.tau_joint, system.time
+            done = j + 1
+            if master.state is not MasterState.RUNNING or len(master.faults) != faults:
+                break
+        return ServoBlock(done, q[:done], qd[:done], tau[:done], tau_joint[:done], times[:done])
 
     # ------------------------------------------------------------------ running
 
