@@ -105,6 +105,14 @@ class ServoLaw:
         """The set-points for this cycle from reference ``ref`` and measured state ``fb``."""
         raise NotImplementedError
 
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        """:meth:`update` with ``fb`` first extrapolated ``lead`` s under q̈_d
+        (:func:`~vrc.controller.servo.delay.predict_state`): what a torque law is given when
+        ``ref`` is sampled ``lead`` s ahead. The compiled laws do both in one call."""
+        from vrc.controller.servo.delay import predict_state
+
+        return self.update(ref, predict_state(fb, lead, ref.qdd))
+
 
 class DecentralizedLaw(ServoLaw):
     """Independent joint control: stream the reference position, the drives close the loops."""
@@ -121,11 +129,18 @@ class FeedforwardLaw(ServoLaw):
 
     law = ControlLaw.FEEDFORWARD
 
-    def __init__(self, model: ServoModel) -> None:
+    def __init__(self, model: ServoModel, compiled: bool | None = None) -> None:
         super().__init__(model.dof)
         self.model = model
+        self._kernel = _compiled_law(model, compiled, "LAW_FEEDFORWARD")
+        self.compiled = self._kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        if self._kernel is not None:
+            fn, cfg, body, coef, ws, sc = self._kernel
+            tau = np.empty(self.dof)
+            fn(cfg, body, coef, ref.q, ref.qdd, ws, sc, tau)
+            return ServoCommand(SetpointKind.POSITION, ref.q, ref.qd, tau)
         # Only the diagonal of B: the seed compensates the decoupled part, not the couplings.
         tau = self.model.gravity(ref.q) + np.diagonal(self.model.mass_matrix(ref.q)) * ref.qdd
         return ServoCommand(SetpointKind.POSITION, ref.q, ref.qd, tau)
@@ -177,6 +192,7 @@ class PdGravityLaw(ServoLaw):
         kd: np.ndarray,
         gravity: bool = True,
         friction: FrictionCompensation = FrictionCompensation.REFERENCE,
+        compiled: bool | None = None,
     ) -> None:
         super().__init__(model.dof)
         self.model = model
@@ -185,8 +201,23 @@ class PdGravityLaw(ServoLaw):
         self.gravity = gravity
         self.friction = FrictionCompensation(friction)
         self.rate = self.kp / np.maximum(self.kd, 1e-9)
+        self._kernel = _compiled_law(model, compiled, "LAW_PD_GRAVITY", self, gravity)
+        self.compiled = self._kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        return self.update_ahead(ref, fb, 0.0) if self._kernel is not None \
+            else self._update(ref, fb)
+
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        if self._kernel is None:
+            return super().update_ahead(ref, fb, lead)
+        fn, cfg, body, coef, ws, sc = self._kernel
+        tau = np.empty(self.dof)
+        fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
+        return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
+
+    def _update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        """The Pinocchio path (the reference of the compiled one)."""
         tau = self.kp * (ref.q - fb.q) + self.kd * (ref.qd - fb.qd)
         if self.gravity:
             tau = tau + self.model.gravity(fb.q)
@@ -213,6 +244,7 @@ class ComputedTorqueLaw(ServoLaw):
         kp: np.ndarray,
         kd: np.ndarray,
         friction: FrictionCompensation = FrictionCompensation.REFERENCE,
+        compiled: bool | None = None,
     ) -> None:
         super().__init__(model.dof)
         self.model = model
@@ -224,8 +256,25 @@ class ComputedTorqueLaw(ServoLaw):
         # reflected rotor inertia ``armature``) saves computing friction(q̇) only to remove it.
         rnea, armature = getattr(model, "rnea", None), getattr(model, "armature", None)
         self._rigid = (rnea, np.asarray(armature, float)) if rnea and armature is not None else None
+        # the compiled law is this rigid-body path (a model offering serial_chain() has rnea)
+        self._kernel = _compiled_law(model, compiled if self._rigid is not None else False,
+                                     "LAW_COMPUTED_TORQUE", self)
+        self.compiled = self._kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        return self.update_ahead(ref, fb, 0.0) if self._kernel is not None \
+            else self._update(ref, fb)
+
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        if self._kernel is None:
+            return super().update_ahead(ref, fb, lead)
+        fn, cfg, body, coef, ws, sc = self._kernel
+        tau = np.empty(self.dof)
+        fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
+        return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
+
+    def _update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        """The Pinocchio path (the reference of the compiled one)."""
         e = ref.q - fb.q
         v = ref.qdd + self.kd * (ref.qd - fb.qd) + self.kp * e
         if self.friction is FrictionCompensation.REFERENCE:  # (_friction_velocity, e reused)
@@ -247,11 +296,12 @@ class ComputedTorqueLaw(ServoLaw):
 
 
 def make_law(law: ControlLaw | str, model: ServoModel, gains: object | None = None,
-             cell: object | None = None) -> ServoLaw:
+             cell: object | None = None, compiled: bool | None = None) -> ServoLaw:
     """Build ``law`` on ``model`` with default gains from ``gains`` (a robot's ``gains`` record
     with ``pd_kp``, ``pd_kd``, ``ct_kp``, ``ct_kd``; defaults to ``model.gains``). The Cartesian
     and hybrid laws take their gains from ``model.cartesian`` and obstacles and contact from
-    the work ``cell`` (:class:`controller.cell.Cell`)."""
+    the work ``cell`` (:class:`controller.cell.Cell`). ``compiled``: the joint laws' compiled
+    path (None: where the model offers it, see :func:`_compiled_law`; False: Pinocchio)."""
     law = ControlLaw.parse(law) if isinstance(law, str) else law
     if not law.is_joint_space:
         from vrc.controller.servo.task_laws import make_task_law
@@ -260,13 +310,47 @@ def make_law(law: ControlLaw | str, model: ServoModel, gains: object | None = No
     if law is ControlLaw.DECENTRALIZED:
         return DecentralizedLaw(model.dof)
     if law is ControlLaw.FEEDFORWARD:
-        return FeedforwardLaw(model)
+        return FeedforwardLaw(model, compiled=compiled)
     g = gains if gains is not None else getattr(model, "gains", None)
     if g is None:
         raise ServoError(f"the {law.value} law needs gains and the model has none")
     if law is ControlLaw.PD_GRAVITY:
-        return PdGravityLaw(model, g.pd_kp, g.pd_kd)
-    return ComputedTorqueLaw(model, g.ct_kp, g.ct_kd)
+        return PdGravityLaw(model, g.pd_kp, g.pd_kd, compiled=compiled)
+    return ComputedTorqueLaw(model, g.ct_kp, g.ct_kd, compiled=compiled)
+
+
+def _compiled_law(model: ServoModel, compiled: bool | None, code: str,
+                  law: ServoLaw | None = None, gravity: bool = True) -> tuple | None:
+    """The compiled kernel of a law and its arrays (kernel, cfg, body, coef, ws, sc), built from
+    the model's own :meth:`serial_chain` (the description the drives' compiled plant gets), or
+    None for the Pinocchio path: ``compiled`` False, a model that is no serial chain of
+    revolute-Z joints (no ``serial_chain``, or it returns None), or no numba (``compiled`` True
+    then raises :class:`ServoError`). ``code`` names the ``LAW_*`` constant; ``law`` gives the
+    gains (``kp``, ``kd``, ``rate``) and ``friction`` mode of the torque laws."""
+    if compiled is False:
+        return None
+    chain_of = getattr(model, "serial_chain", None)
+    chain = chain_of() if callable(chain_of) else None
+    kernels = None
+    if chain is not None:
+        # Imported here: a decentralized run neither loads nor compiles the law kernels.
+        from vrc.controller.servo import law_kernels
+
+        kernels = law_kernels if law_kernels.AVAILABLE else None
+    if kernels is None:
+        if compiled:
+            why = "no numba" if chain is not None else "the model is not a revolute serial chain"
+            raise ServoError(f"no compiled servo law for this model ({why})")
+        return None
+    mode = getattr(kernels, f"FRICTION_{law.friction.name}") if law is not None \
+        else kernels.FRICTION_NONE
+    cfg, body, coef = kernels.pack(chain, getattr(kernels, code),
+                                   *((law.kp, law.kd, law.rate) if law is not None else ()),
+                                   friction=mode, gravity=gravity)
+    fn = {kernels.LAW_FEEDFORWARD: kernels.feedforward_torque,
+          kernels.LAW_PD_GRAVITY: kernels.pd_gravity_torque,
+          kernels.LAW_COMPUTED_TORQUE: kernels.computed_torque}[int(cfg[kernels.CFG_LAW])]
+    return (fn, cfg, body, coef, *kernels.workspace(model.dof))
 
 
 def _gain(value: np.ndarray, dof: int, name: str) -> np.ndarray:
