@@ -325,9 +325,11 @@ def _friction_velocity(mode, r_q, r_qd, q, qd, coef, out):  # pragma: no cover -
 
 
 @njit(cache=True, nogil=True)
-def feedforward_torque(cfg, body, coef, r_q, r_qdd, ws, sc, tau):  # pragma: no cover
+def feedforward_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc,
+                       tau):  # pragma: no cover - compiled
     """FeedforwardLaw's torque offset g(q_d) + diag(B(q_d)) q̈_d (n,) N·m into ``tau`` (its
-    velocity offset is q̇_d itself); reference only."""
+    velocity offset is q̇_d itself): from the reference only (``lead``, ``r_qd``, ``f_q``,
+    ``f_qd`` unused; the arguments of the torque laws, so that a caller treats all alike)."""
     n = r_q.shape[0]
     for i in range(n):
         sc[SC_ZERO, i] = 0.0
@@ -388,14 +390,16 @@ def law_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc,
     """The torque (n,) N·m of the law ``cfg[CFG_LAW]`` into ``tau``: the entry point of a
     compiled bus-cycle loop. Reference ``r_q`` rad, ``r_qd`` rad/s, ``r_qdd`` rad/s² at
     t + lead; feedback ``f_q``, ``f_qd`` measured at t (the torque laws extrapolate it by
-    ``lead`` s, as ServoSim.command_for does; the feed-forward law ignores it)."""
+    ``lead`` s, as ServoSim.command_for does; the feed-forward law ignores it). The three law
+    kernels below take the same arguments: a caller that knows its law calls one of them
+    directly (this dispatch compiles all three)."""
     code = int(cfg[CFG_LAW])
     if code == LAW_COMPUTED_TORQUE:
         computed_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
     elif code == LAW_PD_GRAVITY:
         pd_gravity_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
     else:
-        feedforward_torque(cfg, body, coef, r_q, r_qdd, ws, sc, tau)
+        feedforward_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
 
 
 # ------------------------------------------------------------------------------ packing (Python)

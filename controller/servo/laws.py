@@ -3,6 +3,13 @@
 Each law maps one reference sample and one measured joint state to a :class:`ServoCommand`, once
 per bus cycle. Position laws (CSP) leave the loop to the drive's position/velocity cascade; torque
 laws (CST) close it here. All quantities are joint side, SI: rad, rad/s, rad/s², N·m.
+
+The feed-forward, PD + gravity and computed-torque laws have two paths with the same results (to
+rounding, 1e-10): Pinocchio through the model's methods (the reference, ``compiled=False``), and
+compiled kernels (:mod:`vrc.controller.servo.law_kernels`) over the arrays of the model's own
+``serial_chain()``, taken by default where the model offers one and numba is installed. Such a
+law's ``compiled`` says which path it takes, and ``kernel`` is (law function, cfg, body, coef,
+ws, sc) for a compiled caller (a bus-cycle loop in numba), None on the Pinocchio path.
 """
 
 from __future__ import annotations
@@ -132,14 +139,14 @@ class FeedforwardLaw(ServoLaw):
     def __init__(self, model: ServoModel, compiled: bool | None = None) -> None:
         super().__init__(model.dof)
         self.model = model
-        self._kernel = _compiled_law(model, compiled, "LAW_FEEDFORWARD")
-        self.compiled = self._kernel is not None
+        self.kernel = _compiled_law(model, compiled, "LAW_FEEDFORWARD")
+        self.compiled = self.kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
-        if self._kernel is not None:
-            fn, cfg, body, coef, ws, sc = self._kernel
+        if self.kernel is not None:
+            fn, cfg, body, coef, ws, sc = self.kernel
             tau = np.empty(self.dof)
-            fn(cfg, body, coef, ref.q, ref.qdd, ws, sc, tau)
+            fn(cfg, body, coef, 0.0, ref.q, ref.qd, ref.qdd, ref.q, ref.qd, ws, sc, tau)
             return ServoCommand(SetpointKind.POSITION, ref.q, ref.qd, tau)
         # Only the diagonal of B: the seed compensates the decoupled part, not the couplings.
         tau = self.model.gravity(ref.q) + np.diagonal(self.model.mass_matrix(ref.q)) * ref.qdd
@@ -201,17 +208,17 @@ class PdGravityLaw(ServoLaw):
         self.gravity = gravity
         self.friction = FrictionCompensation(friction)
         self.rate = self.kp / np.maximum(self.kd, 1e-9)
-        self._kernel = _compiled_law(model, compiled, "LAW_PD_GRAVITY", self, gravity)
-        self.compiled = self._kernel is not None
+        self.kernel = _compiled_law(model, compiled, "LAW_PD_GRAVITY", self, gravity)
+        self.compiled = self.kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
-        return self.update_ahead(ref, fb, 0.0) if self._kernel is not None \
+        return self.update_ahead(ref, fb, 0.0) if self.kernel is not None \
             else self._update(ref, fb)
 
     def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
-        if self._kernel is None:
+        if self.kernel is None:
             return super().update_ahead(ref, fb, lead)
-        fn, cfg, body, coef, ws, sc = self._kernel
+        fn, cfg, body, coef, ws, sc = self.kernel
         tau = np.empty(self.dof)
         fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
@@ -257,18 +264,18 @@ class ComputedTorqueLaw(ServoLaw):
         rnea, armature = getattr(model, "rnea", None), getattr(model, "armature", None)
         self._rigid = (rnea, np.asarray(armature, float)) if rnea and armature is not None else None
         # the compiled law is this rigid-body path (a model offering serial_chain() has rnea)
-        self._kernel = _compiled_law(model, compiled if self._rigid is not None else False,
+        self.kernel = _compiled_law(model, compiled if self._rigid is not None else False,
                                      "LAW_COMPUTED_TORQUE", self)
-        self.compiled = self._kernel is not None
+        self.compiled = self.kernel is not None
 
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
-        return self.update_ahead(ref, fb, 0.0) if self._kernel is not None \
+        return self.update_ahead(ref, fb, 0.0) if self.kernel is not None \
             else self._update(ref, fb)
 
     def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
-        if self._kernel is None:
+        if self.kernel is None:
             return super().update_ahead(ref, fb, lead)
-        fn, cfg, body, coef, ws, sc = self._kernel
+        fn, cfg, body, coef, ws, sc = self.kernel
         tau = np.empty(self.dof)
         fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
@@ -350,7 +357,12 @@ def _compiled_law(model: ServoModel, compiled: bool | None, code: str,
     fn = {kernels.LAW_FEEDFORWARD: kernels.feedforward_torque,
           kernels.LAW_PD_GRAVITY: kernels.pd_gravity_torque,
           kernels.LAW_COMPUTED_TORQUE: kernels.computed_torque}[int(cfg[kernels.CFG_LAW])]
-    return (fn, cfg, body, coef, *kernels.workspace(model.dof))
+    ws, sc = kernels.workspace(model.dof)
+    # Compile (or load from numba's cache) now, not in the first bus cycle (a threaded bus
+    # would miss its deadline): one call on zeros with the argument types of every later call.
+    z = np.zeros(model.dof)
+    fn(cfg, body, coef, 0.0, z, z, z, z, z, ws, sc, np.empty(model.dof))
+    return (fn, cfg, body, coef, ws, sc)
 
 
 def _gain(value: np.ndarray, dof: int, name: str) -> np.ndarray:

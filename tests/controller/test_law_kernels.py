@@ -151,7 +151,7 @@ def test_law_torque_dispatches_like_the_laws():
     ref, fb = _random_cycle(robot, rng)
     ws, sc = K.workspace(robot.dof)
     for law in _laws(robot, robot.gains, True):
-        _, cfg, body, coef, *_ = law._kernel
+        _, cfg, body, coef, *_ = law.kernel
         tau = np.empty(robot.dof)
         K.law_torque(cfg, body, coef, 2e-3, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
         _close(tau, law.update_ahead(ref, fb, 2e-3).torque)
