@@ -23,6 +23,9 @@ Array layouts (float64, C order; ``n`` joints):
   ``C_ARM`` armature k_r² I_m [kg·m²], ``C_VISC`` [N·m·s/rad], ``C_CMEAN``, ``C_CHALF`` [N·m];
 * workspaces ``ws`` (n, WS_W) and ``sc`` (N_SC, n), contents undefined between calls.
 
+The small helpers are inlined into their callers (``inline="always"``): fewer functions to
+compile on a fresh install (a cold compile of one law costs a few CPU seconds, mostly the RNEA).
+
 This module is imported only when a torque or feed-forward law is built (a decentralized run
 neither compiles nor loads it).
 """
@@ -72,7 +75,7 @@ N_SC = 6
 
 # --------------------------------------------------------------------------- rigid-body dynamics
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _rotations(q, body, ws):  # pragma: no cover - compiled
     """R_i = rot_i · Rz(q_i) into ws[i, _W_R:_W_R+9] (row-major)."""
     for i in range(q.shape[0]):
@@ -285,7 +288,7 @@ def mass_matrix_into(q, body, armature, ws, M):  # pragma: no cover - compiled
             M[i, j - 1] = f[5]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def friction_add(v, coef, inv_eps, tau):  # pragma: no cover - compiled
     """tau += the model's joint friction at velocity ``v`` (n,) rad/s (as :meth:`Robot.friction`):
     viscous·v + (mean + half·t)·t, t = tanh(v/ε)."""
@@ -294,7 +297,7 @@ def friction_add(v, coef, inv_eps, tau):  # pragma: no cover - compiled
         tau[i] = tau[i] + (coef[C_VISC, i] * v[i] + (coef[C_CMEAN, i] + coef[C_CHALF, i] * t) * t)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def predict_into(q, qd, qdd, lead, q_out, qd_out):  # pragma: no cover - compiled
     """The state ``lead`` s ahead under constant acceleration ``qdd`` (n,) rad/s² (as
     :func:`vrc.controller.servo.delay.predict_state`): q + q̇ L + ½ q̈ L², q̇ + q̈ L."""
@@ -306,7 +309,7 @@ def predict_into(q, qd, qdd, lead, q_out, qd_out):  # pragma: no cover - compile
 
 # --------------------------------------------------------------------------------------- laws
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _friction_velocity(mode, r_q, r_qd, q, qd, coef, out):  # pragma: no cover - compiled
     """The velocity friction is compensated at (laws._friction_velocity); False for NONE."""
     n = q.shape[0]

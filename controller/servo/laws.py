@@ -264,6 +264,8 @@ class ComputedTorqueLaw(ServoLaw):
         rnea, armature = getattr(model, "rnea", None), getattr(model, "armature", None)
         self._rigid = (rnea, np.asarray(armature, float)) if rnea and armature is not None else None
         # the compiled law is this rigid-body path (a model offering serial_chain() has rnea)
+        if self._rigid is None and compiled:
+            raise ServoError("no compiled servo law for this model (it offers no rnea)")
         self.kernel = _compiled_law(model, compiled if self._rigid is not None else False,
                                      "LAW_COMPUTED_TORQUE", self)
         self.compiled = self.kernel is not None

@@ -159,10 +159,10 @@ def test_law_torque_dispatches_like_the_laws():
 
 def test_models_without_a_serial_chain_keep_the_pinocchio_path():
     fivebar = load_robot("fivebar")
-    law = make_law("feedforward", fivebar)
-    assert not law.compiled
-    with pytest.raises(ServoError, match="serial chain"):
-        make_law("feedforward", fivebar, compiled=True)
+    for name in ("feedforward", "pd-gravity", "computed-torque"):
+        assert not make_law(name, fivebar).compiled
+        with pytest.raises(ServoError, match="no compiled servo law"):
+            make_law(name, fivebar, compiled=True)
     assert not make_law("pd-gravity", load_robot("puma560"), compiled=False).compiled
 
 
