@@ -129,6 +129,9 @@ class DecentralizedLaw(ServoLaw):
     def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
         return ServoCommand(SetpointKind.POSITION, ref.q, self._zeros, self._zeros)
 
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        return self.update(ref, fb)  # the feedback is not used: nothing to extrapolate
+
 
 class FeedforwardLaw(ServoLaw):
     """Independent joint control plus model feed-forward (seed 001): velocity offset q̇_d and torque
@@ -151,6 +154,9 @@ class FeedforwardLaw(ServoLaw):
         # Only the diagonal of B: the seed compensates the decoupled part, not the couplings.
         tau = self.model.gravity(ref.q) + np.diagonal(self.model.mass_matrix(ref.q)) * ref.qdd
         return ServoCommand(SetpointKind.POSITION, ref.q, ref.qd, tau)
+
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        return self.update(ref, fb)  # from the reference only: nothing to extrapolate
 
 
 class FrictionCompensation(Enum):
