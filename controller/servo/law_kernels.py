@@ -188,14 +188,14 @@ def rnea_into(q, qd, qdd, body, gx, gy, gz, ws, tau):  # pragma: no cover - comp
         par[_W_F + 5] += fa2 + px * fl1 - py * fl0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def gravity_into(q, body, gx, gy, gz, ws, zeros, tau):  # pragma: no cover - compiled
     """Gravity torque g(q) (n,) N·m into ``tau`` (as :meth:`Robot.gravity`); ``zeros`` (n,)
     must hold zeros (the RNEA at q̇ = q̈ = 0)."""
     rnea_into(q, zeros, zeros, body, gx, gy, gz, ws, tau)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _transform_matrix(w, px, py, pz, X):  # pragma: no cover - compiled
     """X (6, 6): the motion transform parent → child [[Rᵀ, −Rᵀ[p]×], [0, Rᵀ]] of ws row ``w``."""
     for r in range(6):
