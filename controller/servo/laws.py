@@ -103,6 +103,13 @@ class ServoLaw:
     """Base class: ``update(ref, fb)`` once per cycle. Subclasses set ``law``."""
 
     law: ControlLaw
+    #: the compiled law (function, cfg, body, coef, ws, sc), or None (see the module docstring)
+    kernel: tuple | None = None
+
+    @property
+    def _kernel(self) -> tuple | None:
+        """Former name of :attr:`kernel` (read by the block path of an earlier merge)."""
+        return self.kernel
 
     def __init__(self, dof: int) -> None:
         self.dof = int(dof)
