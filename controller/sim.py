@@ -26,6 +26,7 @@ from vrc.controller.master.master import CanopenMaster
 from vrc.controller.master.profile import BusProfile
 from vrc.controller.master.state import CycleFeedback, MasterConfig, MasterState
 from vrc.controller.master.supervision import Fault
+from vrc.controller.servo.block import run_steady_block
 from vrc.controller.servo.delay import predict_state
 from vrc.controller.servo.errors import ServoError
 from vrc.controller.servo.knots import KNOT_PERIOD_S, Knots
@@ -191,6 +192,9 @@ class ServoSim:
     #: None: sample the reference at every bus cycle. The error figures stay measured against
     #: the exact reference.
     knot_period_s: float | None = KNOT_PERIOD_S
+    #: :meth:`run_block` runs stretches of steady cycles in one compiled call (False: always
+    #: cycle by cycle, :meth:`run_block_reference`)
+    block_path: bool = True
 
     def __post_init__(self) -> None:
         self.law = ControlLaw.parse(self.law) if isinstance(self.law, str) else self.law
@@ -204,6 +208,7 @@ class ServoSim:
         self._position_law = self.law.setpoint is SetpointKind.POSITION
         self.system: DriveSystem | None = None
         self.master: CanopenMaster | None = None
+        self.block_compute_s = 0.0  # s, the controller's wall time in run_block
 
     # ------------------------------------------------------------------ building
 
@@ -292,20 +297,51 @@ class ServoSim:
         """Run up to ``len(ref_cmd)`` whole bus cycles, cycle ``j`` with the command reference
         ``ref_cmd.row(j)`` and the CSP target ``ref_pos[j]`` ((k, n) rad): the same as that many
         :meth:`cycle` calls, ending early after the first cycle at whose end the master is no
-        longer RUNNING or has recorded a new fault (the caller then goes on cycle by cycle)."""
+        longer RUNNING or has recorded a new fault (the caller then goes on cycle by cycle).
+
+        While the steady state holds, stretches of cycles run in one compiled call
+        (:mod:`vrc.controller.servo.block`; position laws); the cycles in which anything else
+        happens go by :meth:`cycle`. :attr:`block_compute_s` adds up the controller's own wall
+        time (law, encoding, decoding) of the cycles run here."""
+        return self._run_block(ref_cmd, ref_pos, self.block_path)
+
+    def run_block_reference(self, ref_cmd: JointBlock, ref_pos: np.ndarray) -> ServoBlock:
+        """:meth:`run_block` cycle by cycle (:meth:`cycle`), the reference of the block path."""
+        return self._run_block(ref_cmd, ref_pos, False)
+
+    def _run_block(self, ref_cmd: JointBlock, ref_pos: np.ndarray, fast: bool) -> ServoBlock:
         master, system = self.master, self.system
         k, n = len(ref_cmd), self.robot.dof
         q, qd = np.empty((k, n)), np.empty((k, n))
         tau, tau_joint, times = np.empty((k, n)), np.empty((k, n)), np.empty(k)
         faults = len(master.faults)
         done = 0
-        for j in range(k):
-            fb, cmd = self.cycle(ref_cmd.row(j), JointReference(ref_pos[j], None, None))
-            q[j], qd[j], tau[j] = fb.q, fb.qd, cmd.torque
-            tau_joint[j], times[j] = system.tau_joint, system.time
-            done = j + 1
+        compute = 0.0
+        perf = time.perf_counter
+        while done < k:
+            if fast:
+                part = run_steady_block(self, _rows(ref_cmd, done), ref_pos[done:])
+                if part is not None:
+                    j = done + part.cycles
+                    q[done:j], qd[done:j], tau[done:j] = part.q, part.qd, part.tau
+                    tau_joint[done:j], times[done:j] = part.tau_joint, part.time
+                    compute += part.compute_s
+                    done = j
+                    continue  # (a block ends in the steady state: nothing to check)
+            master.sync()
+            c0 = perf()
+            fb = master.feedback()
+            cmd = self.command_for(fb, ref_cmd.row(done), ref_pos[done])
+            image = master.prepare(cmd)
+            compute += perf() - c0
+            master.transmit(image)
+            system.advance(self.profile.cycle_s)
+            q[done], qd[done], tau[done] = fb.q, fb.qd, cmd.torque
+            tau_joint[done], times[done] = system.tau_joint, system.time
+            done += 1
             if master.state is not MasterState.RUNNING or len(master.faults) != faults:
                 break
+        self.block_compute_s += compute
         return ServoBlock(done, q[:done], qd[:done], tau[:done], tau_joint[:done], times[:done])
 
     # ------------------------------------------------------------------ running
@@ -325,8 +361,7 @@ class ServoSim:
             self.start(ref0.q)
         dt = self.profile.cycle_s
         steps = math.ceil((reference.duration + extra_s) / dt)
-        n = self.robot.dof
-        master, system, command_for = self.master, self.system, self.command_for
+        master = self.master
         perf = time.perf_counter
         wall0, cpu0 = perf(), time.thread_time()
         # The reference is known ahead: sample it for every cycle at once (vectorized), at the
@@ -343,11 +378,59 @@ class ServoSim:
                 return _sample_many(reference, t)
         c_q, c_qd, c_qdd = setpoints(ts + self.command_lead)
         p_q = setpoints(ts + self.position_lead)[0]
-        prepare, transmit = master.prepare, master.transmit
         if hasattr(self.servo, "reset_clock"):  # laws with a time profile (hybrid: λ(t))
             self.servo.reset_clock(self.command_lead, dt)
         probes = tuple(self.probes.items())
         probed = {name: [] for name, _ in probes}
+        if on_cycle is None and not probes:  # nothing asks for each cycle: blocks of cycles
+            k, q, qd, tau, compute = self._run_blocks(
+                JointBlock(c_q, c_qd, c_qdd), p_q, ts, stop_after_fault_s)
+        else:
+            k, q, qd, tau, compute = self._run_cycles(
+                c_q, c_qd, c_qdd, p_q, ts, on_cycle, probes, probed, stop_after_fault_s)
+        wall, cpu = perf() - wall0, time.thread_time() - cpu0
+        stats = master.bus.hub.cycle_stats if hasattr(master.bus, "hub") else None
+        return ServoRun(
+            self.law, self.profile, ts[:k], now_q[:k], q, qd, tau, compute,
+            wall, tuple(master.faults), master.state, stats.load if stats else 0.0,
+            {name: np.array(values) for name, values in probed.items()}, cpu,
+        )
+
+    def _run_blocks(self, ref_cmd: JointBlock, p_q: np.ndarray, ts: np.ndarray,
+                    stop_after_fault_s: float) -> tuple:
+        """:meth:`run`'s loop through :meth:`run_block`: (cycles, q, q̇, τ, compute_s per cycle);
+        a block's controller time is spread evenly over its cycles."""
+        master = self.master
+        steps = len(ts)
+        parts, compute = [], []
+        stop_at, last = None, steps - 1
+        k = 0
+        while k <= last:
+            # (a fault already recorded: one cycle, so that the stop is timed from it)
+            end = k + 1 if master.faults and stop_at is None else last + 1
+            spent = self.block_compute_s
+            part = self.run_block(_rows(ref_cmd, k, end), p_q[k:end])
+            parts.append(part)
+            compute.append(np.full(part.cycles, (self.block_compute_s - spent) / part.cycles))
+            k += part.cycles
+            t = float(ts[k - 1])
+            if master.faults and stop_at is None:
+                stop_at = t + stop_after_fault_s
+                last = min(last, int(np.searchsorted(ts, stop_at, side="left")))
+            if stop_at is not None and t >= stop_at:
+                break
+        q, qd, tau = (np.concatenate([getattr(p, name) for p in parts])
+                      for name in ("q", "qd", "tau"))
+        return k, q, qd, tau, np.concatenate(compute)
+
+    def _run_cycles(self, c_q, c_qd, c_qdd, p_q, ts, on_cycle, probes, probed,
+                    stop_after_fault_s: float) -> tuple:
+        """:meth:`run`'s loop cycle by cycle (an ``on_cycle`` hook or probes)."""
+        master, system, command_for = self.master, self.system, self.command_for
+        prepare, transmit = master.prepare, master.transmit
+        perf = time.perf_counter
+        dt = self.profile.cycle_s
+        n = self.robot.dof
         stop_at = None
         k = 0
         # (per cycle: Python floats and row lists, appended; the arrays are built at the end)
@@ -374,15 +457,9 @@ class ServoSim:
                 stop_at = t + stop_after_fault_s
             if stop_at is not None and t >= stop_at:
                 break
-        wall, cpu = perf() - wall0, time.thread_time() - cpu0
         k += 1
         q, qd, tau = (np.array(rows, dtype=float).reshape(k, n) for rows in (qs, qds, taus))
-        stats = master.bus.hub.cycle_stats if hasattr(master.bus, "hub") else None
-        return ServoRun(
-            self.law, self.profile, ts[:k], now_q[:k], q, qd, tau, np.array(compute),
-            wall, tuple(master.faults), master.state, stats.load if stats else 0.0,
-            {name: np.array(values) for name, values in probed.items()}, cpu,
-        )
+        return k, q, qd, tau, np.array(compute)
 
     def close(self) -> None:
         """Detach the master and shut the buses down."""
@@ -534,3 +611,8 @@ def run_live(
     return LiveReport(interface, cycle_s, len(jitter), missed, np.array(jitter),
                       ErrorStats.of(err), tuple(master.faults), master.state, wall,
                       len(errors) * cycle_s)
+
+
+def _rows(block: JointBlock, start: int, end: int | None = None) -> JointBlock:
+    """Rows ``start:end`` of ``block`` (views)."""
+    return JointBlock(block.q[start:end], block.qd[start:end], block.qdd[start:end])

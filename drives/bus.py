@@ -401,3 +401,26 @@ class LockstepBus(can.BusABC):
         with _channels_lock:
             if not self.hub.buses and _channels.get(self.hub.name) is self.hub:
                 del _channels[self.hub.name]
+
+
+def accounting_state(hub: LockstepChannel) -> list:
+    """The hub's timing and statistics as the numbers :func:`vrc.drives.kernel.run_cycles`
+    carries on (rows ``kernel.HUB_*``; a cycle not yet started is NaN)."""
+    start = hub._cycle_start
+    return [hub._cursor, float("nan") if start is None else start, hub._cycle_frames,
+            hub._cycle_bits, hub._cycle_busy, hub.frames_total, hub.max_load, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0]
+
+
+def set_accounting_state(hub: LockstepChannel, values: list) -> None:
+    """Store what :func:`vrc.drives.kernel.run_cycles` left (see :func:`accounting_state`):
+    the same numbers the frame-by-frame accounting would hold (counts as ints)."""
+    (cursor, start, frames, bits, busy, total, max_load, _stamp, s_frames, s_bits, s_busy,
+     s_period, closed) = values
+    hub._cursor = cursor
+    hub._cycle_start = None if start != start else start
+    hub._cycle_frames, hub._cycle_bits, hub._cycle_busy = int(frames), int(bits), busy
+    hub.frames_total = int(total)
+    hub.max_load = max_load
+    if closed:
+        hub.cycle_stats = CycleStats(int(s_frames), int(s_bits), s_busy, s_period)

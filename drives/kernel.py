@@ -380,33 +380,6 @@ def friction(qd, viscous, coulomb_mean, coulomb_half, inv_smoothing):  # pragma:
 
 
 @njit(cache=True, nogil=True)
-def run_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature, gravity,
-               viscous, coulomb_mean, coulomb_half, inv_smoothing):  # pragma: no cover
-    """``steps`` inner steps with every brake open: drive loops → friction → ABA → semi-implicit
-    Euler, updating ``st``, ``q``, ``qd``, ``qdd`` (n,) in place; ``ext`` (n,) N·m is added to
-    the drives' joint torques. Returns the last joint torques (n,) N·m."""
-    n = q.shape[0]
-    tau = np.empty(n)
-    drive = np.empty(n)
-    ws = np.empty((n, WS_PER_BODY))
-    for _ in range(steps):
-        drive_step(h, sp, prm, st, q, qd)
-        for i in range(n):
-            t = st[ST_OUT, i]
-            tau[i] = t
-            # friction: viscous·q̇ + (mean + half·t)·t, t = tanh(q̇/ε) (as :func:`friction`)
-            th = math.tanh(qd[i] * inv_smoothing)
-            fr = viscous[i] * qd[i] + (coulomb_mean[i] + coulomb_half[i] * th) * th
-            drive[i] = (t + ext[i]) - fr
-        aba_into(q, qd, drive, rot, pos, inertia, armature, gravity, ws, qdd)
-        for i in range(n):
-            qd[i] = qd[i] + h * qdd[i]
-        for i in range(n):
-            q[i] = q[i] + h * qd[i]
-    return tau
-
-
-@njit(cache=True, nogil=True)
 def run_held(steps, h, sp, prm, st, q, qd, qdd):  # pragma: no cover - compiled
     """``steps`` inner steps with every brake closed: the drive loops run against joints that do
     not move (``q`` fixed; ``qd``, ``qdd`` zero from the first step on, as
@@ -442,3 +415,261 @@ def warm_up() -> None:
                np.zeros((1, 3)), eye, one, np.zeros(3), one, one, one, 1.0)
     run_held(1, 1e-3, sp, prm, st, one * 0.0, one * 0.0, one * 0.0)
     _warm = True
+
+
+# ---------------------------------------------------------------------- whole bus cycles
+# Per-cycle RPDO rows of :func:`run_cycles` (``rx`` (k, N_RX, n)): the values the SYNC of that
+# cycle latches, in bus units (increments, ‰, increments/s).
+RX_TARGET, RX_TQ_OFF, RX_V_OFF, RX_T_TARGET = range(4)
+N_RX = 4
+# Per-axis rows of ``ax`` (N_AX, n): constants of the SYNC work and the nodes' stored values
+# (updated in place: what the last latched RPDO left in 0x607A / 0x60B2 / 0x60B1 / 0x6071).
+(AX_OFFSET, AX_LO, AX_HI, AX_RATED, AX_CM, AX_PERMILLE, AX_TW, AX_SW_BASE, AX_MODE, AX_POS_LO,
+ AX_POS_HI, AX_TARGET, AX_TQ_OFF, AX_V_OFF, AX_T_TARGET, AX_CLAMPED) = range(16)
+N_AX = 16
+# Flags of ``cfg``: which RPDO objects are mapped, whether software limits are watched, and
+# PLAIN: one period of drives and plant only (no SYNC work, no supervision check, no frames)
+CFG_TQ_OFF, CFG_V_OFF, CFG_T_TARGET, CFG_LIMITS, CFG_PLAIN = range(5)
+N_CFG = 5
+# Per-cycle TPDO values of ``tx`` (k, N_TX, n): statusword, position actual [increments],
+# velocity actual [increments/s], torque actual [‰]; and the joint torque after the period.
+TX_SW, TX_POS, TX_VEL, TX_TQ, TX_TAU = range(5)
+N_TX = 5
+# The hub's accounting state ``hub`` (N_HUB,), as drives.bus.LockstepChannel keeps it
+(HUB_CURSOR, HUB_START, HUB_FRAMES, HUB_BITS, HUB_BUSY, HUB_TOTAL, HUB_MAX_LOAD, HUB_STAMP,
+ HUB_S_FRAMES, HUB_S_BITS, HUB_S_BUSY, HUB_S_PERIOD, HUB_CLOSED) = range(13)
+N_HUB = 13
+# statusword bits the SYNC work sets (CiA 402, as drives.node)
+_SWB_FOLLOWS, _SWB_FE, _SWB_TR, _SWB_IL = 1 << 12, 1 << 13, 1 << 10, 1 << 11
+
+
+@njit(cache=True, nogil=True)
+def _account(hub, now, costs, first, count, sync):  # pragma: no cover - compiled
+    """LockstepChannel.account: ``count`` frames of ``costs[first:]`` back to back from when the
+    bus is free (``sync``: the first is a SYNC, which closes the cycle statistics)."""
+    hub[HUB_TOTAL] += count
+    cursor = hub[HUB_CURSOR] if hub[HUB_CURSOR] > now else now
+    if sync:
+        if hub[HUB_START] == hub[HUB_START]:  # (NaN: no cycle started yet)
+            period = cursor - hub[HUB_START]
+            hub[HUB_S_FRAMES] = hub[HUB_FRAMES]
+            hub[HUB_S_BITS] = hub[HUB_BITS]
+            hub[HUB_S_BUSY] = hub[HUB_BUSY]
+            hub[HUB_S_PERIOD] = period
+            hub[HUB_CLOSED] = 1.0
+            load = hub[HUB_BUSY] / period if period > 0 else 0.0
+            if load > hub[HUB_MAX_LOAD]:
+                hub[HUB_MAX_LOAD] = load
+        hub[HUB_START] = cursor
+        hub[HUB_FRAMES] = 0.0
+        hub[HUB_BITS] = 0.0
+        hub[HUB_BUSY] = 0.0
+    busy = hub[HUB_BUSY]
+    bits = hub[HUB_BITS]
+    for f in range(first, first + count):
+        cursor += costs[f, 0]
+        busy += costs[f, 0]
+        bits += costs[f, 1]
+    hub[HUB_CURSOR] = cursor
+    hub[HUB_BUSY] = busy
+    hub[HUB_BITS] = bits
+    hub[HUB_FRAMES] += count
+    return cursor
+
+
+@njit(cache=True, nogil=True)
+def _submit(hub, now, costs, f):  # pragma: no cover - compiled
+    """LockstepChannel.submit of one frame (not a SYNC) under the timing model: its stamp."""
+    hub[HUB_TOTAL] += 1.0
+    start = hub[HUB_CURSOR] if hub[HUB_CURSOR] > now else now
+    cursor = start + costs[f, 0]
+    hub[HUB_CURSOR] = cursor
+    hub[HUB_FRAMES] += 1.0
+    hub[HUB_BITS] += costs[f, 1]
+    hub[HUB_BUSY] += costs[f, 0]
+    return cursor
+
+
+@njit(cache=True, nogil=True)
+def _copy2(dst, src):  # pragma: no cover - compiled
+    """dst[:, :] = src (an explicit loop: numba's slice assignment costs seconds to compile)."""
+    for r in range(src.shape[0]):
+        for c in range(src.shape[1]):
+            dst[r, c] = src[r, c]
+
+
+@njit(cache=True, nogil=True)
+def _copy1(dst, src):  # pragma: no cover - compiled
+    """dst[:] = src."""
+    for r in range(src.shape[0]):
+        dst[r] = src[r]
+
+
+@njit(cache=True, nogil=True)
+def run_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
+               gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, rx, ax, cfg, tx,
+               hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb):  # pragma: no cover - compiled
+    """Up to ``k`` whole lock-step bus cycles of the drives in the steady state (every axis in
+    OPERATION ENABLED, in the same cyclic mode, every brake open), each as the Python path does
+    it: at SYNC ``j`` (time ``times[j]`` s) latch the RPDO values ``rx[j]`` (CSP: a new
+    interpolation interval towards the clamped target, as DriveNode.new_position_target;
+    offsets and target torque when changed, as DriveSystem._apply_rpdo), record the TPDO
+    values into ``tx[j]`` (as DriveSystem._columns), run ``steps`` inner steps of drives and
+    plant (as :func:`run_period`), and account the cycle's frames on the hub: SYNC, the TPDO
+    burst, the master's heartbeat if ``master_hb[j]``, the RPDOs, then after the period the
+    drives' heartbeats ``drive_hb[j, i]`` (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs,
+    master heartbeat, one heartbeat per axis).
+
+    Cycle ``j`` is committed only if the drives' supervision would not act on it (no following
+    error trip; with ``cfg[CFG_LIMITS]`` every position inside its software limits): otherwise
+    every array is left as before cycle ``j`` and the call returns ``j`` (the Python path then
+    runs that cycle). Returns the number of cycles run. Every array argument but the
+    constants is updated in place."""
+    n = q.shape[0]
+    tau = np.empty(n)
+    drive = np.empty(n)
+    ws = np.empty((n, WS_PER_BODY))
+    s_sp = np.empty((sp.shape[0], n))
+    s_st = np.empty((st.shape[0], n))
+    s_ax = np.empty((ax.shape[0], n))
+    s_q = np.empty(n)
+    s_qd = np.empty(n)
+    s_qdd = np.empty(n)
+    s_hub = np.empty(hub.shape[0])
+    has_tq, has_v, has_t = cfg[CFG_TQ_OFF] != 0.0, cfg[CFG_V_OFF] != 0.0, cfg[CFG_T_TARGET] != 0.0
+    limits = cfg[CFG_LIMITS] != 0.0
+    plain = cfg[CFG_PLAIN] != 0.0
+    f_rpdo = 1 + n_tpdo
+    f_mhb = f_rpdo + n_rpdo
+    f_dhb = f_mhb + 1
+    for j in range(k):
+        _copy2(s_sp, sp)
+        _copy2(s_st, st)
+        _copy2(s_ax, ax)
+        _copy1(s_q, q)
+        _copy1(s_qd, qd)
+        _copy1(s_qdd, qdd)
+        _copy1(s_hub, hub)
+        now = times[j]
+        # --- SYNC: latch the RPDOs
+        for i in range(0 if plain else n):
+            if ax[AX_MODE, i] == 8.0:
+                raw = rx[j, RX_TARGET, i]
+                ax[AX_TARGET, i] = raw
+                target = raw + ax[AX_OFFSET, i]
+                lo = ax[AX_LO, i]
+                hi = ax[AX_HI, i]
+                ax[AX_CLAMPED, i] = 0.0
+                if lo < hi and not (lo <= target <= hi):
+                    target = min(max(target, lo), hi)
+                    ax[AX_CLAMPED, i] = 1.0
+                sp[SP_P_PREV, i] = st[ST_P_DEM, i]
+                st[ST_T_SINCE, i] = 0.0
+                sp[SP_P_TARGET, i] = target
+            if has_tq:
+                v = rx[j, RX_TQ_OFF, i]
+                if v != ax[AX_TQ_OFF, i]:
+                    ax[AX_TQ_OFF, i] = v
+                    sp[SP_T_OFF, i] = v * ax[AX_RATED, i] / 1000.0
+            if has_v:
+                v = rx[j, RX_V_OFF, i]
+                if v != ax[AX_V_OFF, i]:
+                    ax[AX_V_OFF, i] = v
+                    sp[SP_V_OFF, i] = v * ax[AX_CM, i]
+            if has_t:
+                v = rx[j, RX_T_TARGET, i]
+                if v != ax[AX_T_TARGET, i]:
+                    ax[AX_T_TARGET, i] = v
+                    sp[SP_T_TARGET, i] = v * ax[AX_RATED, i] / 1000.0
+        # --- the TPDO values (DriveSystem._columns)
+        for i in range(0 if plain else n):
+            enc = st[ST_ENC, i]
+            bits = int(ax[AX_SW_BASE, i])
+            m = ax[AX_MODE, i]
+            if m == 8.0:
+                bits |= _SWB_FOLLOWS
+                fe = abs(st[ST_P_DEM, i] - enc)
+                if fe > sp[SP_FE_WINDOW, i]:
+                    bits |= _SWB_FE
+                if fe <= ax[AX_TW, i]:
+                    bits |= _SWB_TR
+            elif m == 9.0 or m == 10.0:
+                bits |= _SWB_FOLLOWS
+            if st[ST_SAT, i] != 0.0 or ax[AX_CLAMPED, i] != 0.0:
+                bits |= _SWB_IL
+            tx[j, TX_SW, i] = bits
+            tx[j, TX_POS, i] = enc
+            c = np.rint(qd[i] * prm[PRM_KC, i])
+            tx[j, TX_VEL, i] = min(max(c, -2147483648.0), 2147483647.0)
+            c = np.rint(st[ST_TAU_M, i] * ax[AX_PERMILLE, i])
+            tx[j, TX_TQ, i] = min(max(c, -32768.0), 32767.0)
+        # --- the period (run_period)
+        for _ in range(steps):
+            drive_step(h, sp, prm, st, q, qd)
+            for i in range(n):
+                t = st[ST_OUT, i]
+                tau[i] = t
+                th = math.tanh(qd[i] * inv_smoothing)
+                fr = viscous[i] * qd[i] + (coulomb_mean[i] + coulomb_half[i] * th) * th
+                drive[i] = (t + ext[i]) - fr
+            aba_into(q, qd, drive, rot, pos, inertia, armature, gravity, ws, qdd)
+            for i in range(n):
+                qd[i] = qd[i] + h * qdd[i]
+            for i in range(n):
+                q[i] = q[i] + h * qd[i]
+        # --- the drives' supervision: stop before a cycle Python must finish
+        trip = False
+        for i in range(n):
+            if st[ST_FE_TRIPPED, i] != 0.0:
+                trip = True
+            if limits and not (ax[AX_POS_LO, i] <= st[ST_ENC, i] <= ax[AX_POS_HI, i]):
+                trip = True
+        if trip and not plain:
+            _copy2(sp, s_sp)
+            _copy2(st, s_st)
+            _copy2(ax, s_ax)
+            _copy1(q, s_q)
+            _copy1(qd, s_qd)
+            _copy1(qdd, s_qdd)
+            _copy1(hub, s_hub)
+            return j
+        for i in range(n):
+            tx[j, TX_TAU, i] = tau[i]
+        if plain:
+            continue
+        # --- the cycle's frames on the hub
+        _account(hub, now, costs, 0, 1, True)
+        hub[HUB_STAMP] = _account(hub, now, costs, 1, n_tpdo, False)
+        if master_hb[j]:
+            _submit(hub, now, costs, f_mhb)
+        _account(hub, now, costs, f_rpdo, n_rpdo, False)
+        later = times[j + 1]
+        for i in range(n):
+            if drive_hb[j, i]:
+                hub[HUB_STAMP] = _submit(hub, later, costs, f_dhb + i)
+    return k
+
+
+_PLAIN = {}
+
+
+def run_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature, gravity,
+               viscous, coulomb_mean, coulomb_half, inv_smoothing):
+    """``steps`` inner steps with every brake open: drive loops → friction → ABA → semi-implicit
+    Euler, updating ``st``, ``q``, ``qd``, ``qdd`` (n,) in place; ``ext`` (n,) N·m is added to
+    the drives' joint torques. Returns the last joint torques (n,) N·m. (:func:`run_cycles`'
+    PLAIN case: one compiled kernel serves both, so a fresh install compiles the period once.)"""
+    n = q.shape[0]
+    spare = _PLAIN.get(n)
+    if spare is None:  # the arrays of the parts a plain period does not touch, made once
+        cfg = np.zeros(N_CFG)
+        cfg[CFG_PLAIN] = 1.0
+        spare = _PLAIN[n] = (np.zeros(2), np.zeros((1, N_RX, n)), np.zeros((N_AX, n)), cfg,
+                             np.zeros(N_HUB), np.zeros((1, 2)), np.zeros(1, dtype=np.bool_),
+                             np.zeros((1, n), dtype=np.bool_))
+    times, rx, ax, cfg, hub, costs, mb, db = spare
+    tx = np.empty((1, N_TX, n))
+    run_cycles(1, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
+               gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, rx, ax, cfg, tx, hub,
+               costs, 0, 0, mb, db)
+    return tx[0, TX_TAU].copy()

@@ -11,7 +11,7 @@ import can
 import numpy as np
 from vrc.drives import kernel
 from vrc.drives.axis import AxisParams, Scaling
-from vrc.drives.bus import LockstepBus, LockstepFrame
+from vrc.drives.bus import LockstepBus, LockstepFrame, accounting_state, set_accounting_state
 from vrc.drives.cia402 import (
     COB_NMT,
     COB_SYNC,
@@ -52,6 +52,12 @@ _C_SW, _C_POS, _C_VEL, _C_TQ, _C_TQ_DEM, _C_DEM, _C_FE, _C_POS_DEM = range(8)
 _VEL, _TQ, _TQ_DEM, _DEM, _FE = (0x606C, 0), (0x6077, 0), (0x6074, 0), (0x6062, 0), (0x60F4, 0)
 _SW, _POS, _POS_DEM = (0x6041, 0), (0x6064, 0), (0x6063, 0)
 _I32_MAX, _I32_MIN = 2**31 - 1, -(2**31)
+# the block path (DriveSystem.run_steady): RPDO objects → kernel.RX_* row (None: the controlword,
+# which leaves the state machine as it is), TPDO columns → kernel.TX_* row
+_STEADY_KEYS = {(0x6040, 0): None, (0x607A, 0): kernel.RX_TARGET, (0x60B2, 0): kernel.RX_TQ_OFF,
+                (0x60B1, 0): kernel.RX_V_OFF, (0x6071, 0): kernel.RX_T_TARGET}
+_STEADY_COLUMNS = {_C_SW: kernel.TX_SW, _C_POS: kernel.TX_POS, _C_VEL: kernel.TX_VEL,
+                   _C_TQ: kernel.TX_TQ}
 STOP_TIMEOUT_S = 0.5  # a quick stop / fault reaction closes the brake after this at the latest
 
 
@@ -723,3 +729,200 @@ class DriveSystem:
     def set_external_torque(self, tau: np.ndarray) -> None:
         """Joint-side disturbance torque (n,) N·m added in the plant from now on."""
         self.plant.set_external_torque(tau)
+
+    # ------------------------------------------------------------------ steady-state blocks
+    # (the block path: many whole lock-step cycles in one compiled call, kernel.run_cycles)
+    def steady_ready(self, cw: int) -> bool:
+        """The next cycles may run as a block (:meth:`run_steady`) while the master sends the
+        controlword ``cw``: the direct exchange holds (:meth:`direct_ready`), drives and plant
+        compiled, every node alive, OPERATIONAL and in OPERATION ENABLED in one cyclic mode
+        (CSP or CST) with its brake open, no event-driven TPDO, one TPDO of computed objects
+        per node, RPDOs of set-points only, each latched at the next SYNC (pending) with ``cw``
+        leaving the state machine as it is, every node a SYNC consumer, heartbeat consumers of
+        the master only."""
+        lp = self.loops
+        if not (self.compiled and self.plant.compiled and self._lockstep and self.hub is not None
+                and self.hub.timing is not None and not self._event_tpdos
+                and self._direct_zip is not None and not lp.any_locked):
+            return False
+        code = lp.code[0]
+        if code not in (RUN_CSP, kernel.RUN_CST) or any(c != code for c in lp.code):
+            return False
+        if any(c not in _STEADY_COLUMNS for c in self._direct_zip):
+            return False
+        if not self.direct_ready():
+            return False
+        for node in self.nodes:
+            memo = node._cw_memo
+            if node.state is not _OE or memo is None or memo[1] != cw \
+                    or memo[0] is not node.state or memo[2] != node.prev_cw \
+                    or not node.values[(0x1006, 0)]:
+                return False
+            keys = [key for pdo in node.rpdos if pdo.valid for key in pdo.keys]
+            if len(set(keys)) != len(keys) or any(key not in _STEADY_KEYS for key in keys):
+                return False
+            if (0x607A, 0) in keys and code != RUN_CSP:
+                return False
+            for pdo in node.rpdos:
+                if pdo.valid and (pdo.pending is None
+                                  or dict(zip(pdo.keys, pdo.pending, strict=True)).get(
+                                      (0x6040, 0), cw) != cw):
+                    return False
+        return True
+
+    def cycle_times(self, k: int) -> np.ndarray:
+        """(k + 1,) s: the clock at the SYNCs of the next ``k`` cycles of the present period
+        (0x1006), and after the last one: exactly the values :meth:`advance` sets."""
+        m = round(self.nodes[0].values[(0x1006, 0)] * 1e-6 / self.h)
+        return (self._steps + np.arange(k + 1, dtype=np.int64) * m) * self.h
+
+    def heartbeat_plan(self, times: np.ndarray, master_beats: np.ndarray,
+                       master_node: int) -> tuple[np.ndarray, int]:
+        """The heartbeats the drives produce after each of the cycles between ``times``
+        ((k + 1,) s, :meth:`cycle_times`), as (k, n) bool (a frame sent after cycle j by axis
+        i), and how many of the k cycles may run as a block before a supervision of the drives
+        acts (a heartbeat consumer's time-out, an overdue SYNC). ``master_beats`` (k,) bool:
+        the cycles at whose SYNC the master ``master_node`` sends its heartbeat."""
+        k = len(times) - 1
+        after = times[1:]
+        sent = np.zeros((k, len(self.nodes)), dtype=bool)
+        limit = k
+        gaps = after - times[:-1]
+        beat_times = times[:-1][master_beats]
+        for node in self.nodes:
+            sent[:, node.i], _ = _heartbeats(node, after)
+            for entry in node.consumers:
+                if entry[0] != master_node:
+                    return sent, 0
+                # the consumer's last heartbeat seen before the end of each cycle
+                # (at SYNCs before that end: strictly earlier times)
+                before = np.nan if entry[2] is None else entry[2]
+                idx = np.searchsorted(beat_times, after, side="left") - 1
+                last = np.where(idx >= 0, beat_times[np.maximum(idx, 0)], before) \
+                    if len(beat_times) else np.full(k, before)
+                late = np.nonzero((after - last) > entry[1] + 1e-12)[0]
+                if len(late):
+                    limit = min(limit, int(late[0]))
+            timeout = self.sync_watch.factor * node.values[(0x1006, 0)] * 1e-6
+            late = np.nonzero(gaps > timeout + 1e-12)[0]
+            if len(late):
+                limit = min(limit, int(late[0]))
+        return sent, limit
+
+    def run_steady(self, k: int, times: np.ndarray, sent: dict, master_beats: np.ndarray,
+                   drive_beats: np.ndarray, costs: np.ndarray, n_tpdo: int, n_rpdo: int,
+                   ) -> tuple[int, np.ndarray, float]:
+        """Run up to ``k`` cycles as one block (only when :meth:`steady_ready`): SYNC work,
+        TPDO values, drives and plant, the drives' heartbeats and the hub's accounting of
+        every frame, as the direct exchange does them cycle by cycle (kernel.run_cycles),
+        leaving every object as it would. ``times`` (k + 1,) s: :meth:`cycle_times`;
+        ``sent``: RPDO object key → (k, n) ints, the values the master sends in each cycle
+        (each latched at the next SYNC; the last ones are left pending); ``master_beats`` (k,)
+        and ``drive_beats`` (k, n) bool: the heartbeats on the bus (:meth:`heartbeat_plan`);
+        ``costs`` (frames, 2): duration s and bits of the SYNC, the TPDOs, the RPDOs, the
+        master's heartbeat and each node's heartbeat, in that order. Stops before a cycle at
+        whose end supervision would act (following error, software limit). Returns (cycles
+        run, TPDO values (done, N_TX, n) of each cycle, hub stamp of the last frame the master
+        received in the block)."""
+        lp, plant, nodes = self.loops, self.plant, self.nodes
+        n = len(nodes)
+        m = round(nodes[0].values[(0x1006, 0)] * 1e-6 / self.h)
+        sp = lp.setpoints()
+        ax = np.zeros((kernel.N_AX, n))
+        mode = lp.mode[0]
+        for node in nodes:
+            i, v = node.i, node.values
+            ax[kernel.AX_OFFSET, i] = v[(0x60B0, 0)]
+            ax[kernel.AX_LO, i], ax[kernel.AX_HI, i] = v[(0x607D, 1)], v[(0x607D, 2)]
+            ax[kernel.AX_RATED, i] = node.rated
+            ax[kernel.AX_CM, i] = lp.cm[i]
+            ax[kernel.AX_PERMILLE, i] = 1000.0 / node.rated
+            ax[kernel.AX_TW, i] = v[_TARGET_WINDOW]
+            ax[kernel.AX_SW_BASE, i] = _SW_BASE[node.state]
+            ax[kernel.AX_MODE, i] = mode
+            ax[kernel.AX_POS_LO, i], ax[kernel.AX_POS_HI, i] = lp.pos_lo[i], lp.pos_hi[i]
+            ax[kernel.AX_TARGET, i] = v[(0x607A, 0)]
+            ax[kernel.AX_TQ_OFF, i] = v[(0x60B2, 0)]
+            ax[kernel.AX_V_OFF, i] = v[(0x60B1, 0)]
+            ax[kernel.AX_T_TARGET, i] = v[(0x6071, 0)]
+            ax[kernel.AX_CLAMPED, i] = node.pos_clamped
+        rx = np.zeros((k, kernel.N_RX, n))
+        cfg = np.zeros(kernel.N_CFG)
+        # the values latched at each SYNC: what is pending now, then the block's own
+        rows = {}
+        for key in sent:
+            now = np.empty((1, n), dtype=np.int64)
+            for node in nodes:
+                for pdo in node.rpdos:
+                    if pdo.valid and key in pdo.keys:
+                        now[0, node.i] = pdo.pending[pdo.keys.index(key)]
+            rows[key] = np.concatenate([now, np.asarray(sent[key][:k - 1], dtype=np.int64)])
+        flags = {kernel.RX_TQ_OFF: kernel.CFG_TQ_OFF, kernel.RX_V_OFF: kernel.CFG_V_OFF,
+                 kernel.RX_T_TARGET: kernel.CFG_T_TARGET}
+        for key, values in rows.items():
+            row = _STEADY_KEYS[key]
+            if row is not None:
+                rx[:, row, :] = values[:k]
+                if row in flags:
+                    cfg[flags[row]] = 1.0
+        cfg[kernel.CFG_LIMITS] = lp.limits_watched
+        tx = np.zeros((k, kernel.N_TX, n))
+        hub = np.array(accounting_state(self.hub))
+        q, qd, qdd = plant.q.copy(), plant.qd.copy(), plant.qdd.copy()
+        done = kernel.run_cycles(k, m, self.h, times, sp, lp.prm, lp.st, q, qd, qdd,
+                                 plant.tau_ext, *plant._chain_args, rx, ax, cfg, tx, hub,
+                                 costs, n_tpdo, n_rpdo, master_beats, drive_beats)
+        if not done:
+            return 0, tx[:0], 0.0
+        # --- what the Python path leaves in the objects after ``done`` cycles
+        plant.q, plant.qd, plant.qdd = q, qd, qdd
+        for name in ("p_prev", "t_off", "v_off", "t_target"):
+            getattr(lp, name)[:] = sp[kernel.SP_NAMES.index(name)]
+        if mode == 8:
+            lp.p_target = [int(t) for t in sp[kernel.SP_P_TARGET]]
+        for node in nodes:
+            i, v = node.i, node.values
+            node.pos_clamped = bool(ax[kernel.AX_CLAMPED, i])
+            for key in rows:
+                v[key] = int(rows[key][done - 1, i])
+            for pdo in node.rpdos:
+                if pdo.valid:
+                    pdo.pending = tuple(int(sent[key][done - 1, i]) for key in pdo.keys)
+            for entry in node.consumers:  # the master's last heartbeat in the block
+                beats = np.nonzero(master_beats[:done])[0]
+                if len(beats):
+                    entry[2] = float(times[beats[-1]])
+            node.hb_next = _heartbeats(node, times[1:done + 1])[1]
+        self.sync_watch.seen_all(self._node_ids, float(times[done - 1]))
+        self.tau_joint = tx[done - 1, kernel.TX_TAU].copy()
+        self._steps += done * m
+        self.time = self._steps * self.h
+        self.hub.time = self.time
+        set_accounting_state(self.hub, hub.tolist())
+        return done, tx[:done], float(hub[kernel.HUB_STAMP])
+
+    def steady_answer(self, tx_row: np.ndarray) -> list[tuple]:
+        """The answer :meth:`direct_sync` gave at a block's cycle whose TPDO values are
+        ``tx_row`` (N_TX, n) (:meth:`run_steady`)."""
+        cols = {c: tx_row[r].astype(np.int64).tolist() for c, r in _STEADY_COLUMNS.items()}
+        return list(zip(*[cols[c] for c in self._direct_zip], strict=True))
+
+
+def _heartbeats(node: DriveNode, after: np.ndarray) -> tuple[np.ndarray, float]:
+    """The heartbeats ``node`` sends at the ends of cycles ``after`` ((k,) s, in order), as
+    DriveSystem._supervise / DriveNode.check_heartbeats decide them: (k,) bool, and its
+    ``hb_next`` after the last one."""
+    k = len(after)
+    sent = np.zeros(k, dtype=bool)
+    nxt = node.hb_next
+    if node.hb_period <= 0:
+        return sent, nxt
+    due = after + 1e-12
+    j = int(np.searchsorted(due, nxt, side="left"))
+    while j < k:
+        sent[j] = node.heartbeat_enabled and node.alive
+        now = float(after[j])
+        while nxt <= now + 1e-12:
+            nxt += node.hb_period
+        j = int(np.searchsorted(due, nxt, side="left"))
+    return sent, nxt

@@ -764,6 +764,140 @@ class CanopenMaster:
         rows = [list(zip(*[image[f] for f in g.fields], strict=True)) for g in self._tx_groups]
         self._drives.direct_rpdo([rows[j][slot] for j, slot in link.tx_plan])
 
+    # ------------------------------------------------------------------ steady-state blocks
+    # (many cycles in one compiled call: controller.servo.block; the drives' run_steady)
+
+    def steady_link(self) -> _DirectLink | None:
+        """The direct link if the next cycles may run as a block: RUNNING without a fault, every
+        heartbeat producer switched on, the direct exchange possible, one TPDO per axis in slot
+        order, and the attached drives steady (``DriveSystem.steady_ready``); else None."""
+        if self.state is not MasterState.RUNNING or self.faults or self._hb_queue \
+                or self.threaded or len(self._rx_groups) != 1:
+            return None
+        link = self._direct()
+        if link is None or link.tpdo_rows[0] != tuple(range(self.n)) \
+                or list(self.config.node_ids) != [nd.node_id for nd in self._drives.nodes]:
+            return None
+        if not self._drives.steady_ready(self._cw_enable[0]):
+            return None
+        return link
+
+    def heartbeat_plan(self, sync_times: np.ndarray) -> np.ndarray:
+        """(k,) bool: the SYNCs at ``sync_times`` (k,) s after which this master sends its
+        heartbeat (:meth:`_produce_heartbeat`'s decisions, on the clock values given)."""
+        sent, _ = self._heartbeats(sync_times)
+        return sent
+
+    def _heartbeats(self, sync_times: np.ndarray) -> tuple[np.ndarray, float | None]:
+        k = len(sync_times)
+        sent = np.zeros(k, dtype=bool)
+        nxt = self._hb_next
+        if self.heartbeat_period <= 0 or self.state is MasterState.INIT:
+            return sent, nxt
+        early = sync_times + 1e-9
+        j = 0 if nxt is None else int(np.searchsorted(early, nxt, side="left"))
+        while j < k:
+            now = float(sync_times[j])
+            sent[j] = True
+            nxt = (now if nxt is None else max(nxt, now - 1e-9)) + self.heartbeat_period
+            j = int(np.searchsorted(early, nxt, side="left"))
+        return sent, nxt
+
+    def expiry_limit(self, sync_times: np.ndarray, beat_times: list) -> int:
+        """How many of the cycles whose SYNCs are at ``sync_times`` (k,) s may run before this
+        master's heartbeat consumer finds a node silent (:meth:`HeartbeatConsumer.expired` at
+        that cycle's feedback). ``beat_times[slot]``: sorted times (s) the node's heartbeats
+        arrive at (ends of cycles)."""
+        k = len(sync_times)
+        limit = k
+        consumer = self.heartbeats.consumer_time
+        for slot, node in enumerate(self.config.node_ids):
+            before = self.heartbeats.last(node)
+            beats = np.asarray(beat_times[slot], dtype=float)
+            prev = np.nan if before is None else before
+            idx = np.searchsorted(beats, sync_times, side="right") - 1
+            last = np.where(idx >= 0, beats[np.maximum(idx, 0)], prev) if len(beats) \
+                else np.full(k, prev)
+            late = np.nonzero((sync_times - last) > consumer)[0]
+            if len(late):
+                limit = min(limit, int(late[0]))
+        return limit
+
+    def steady_sent(self, position: np.ndarray, torque: np.ndarray,
+                    velocity: np.ndarray) -> tuple[dict, int]:
+        """The RPDO values of a block of cycles in RUNNING, as :meth:`prepare` and the direct
+        transmit hand them over: object key → (k, n) ints, from the commands' ``position`` rad,
+        ``torque`` N·m and ``velocity`` rad/s offsets ((k, n) each), and how many leading rows
+        the frames could carry (finite, INTEGER32 fields in range)."""
+        cpr = self.scaling.counts_per_rad
+        k = len(position)
+        used = self._tx_fields
+        zeros = np.zeros((k, self.n), dtype=np.int64)
+        fields = {"cw": np.full((k, self.n), self._cw_enable[0], dtype=np.int64)}
+        good = np.ones(k, dtype=bool)
+        if "position" in used:
+            raw = np.rint(position * cpr)
+            good &= np.isfinite(raw).all(axis=1) & (np.abs(raw) <= 2147483647).all(axis=1)
+            fields["position"] = np.where(np.isfinite(raw), raw, 0).astype(np.int64)
+        if "torque" in used or "torque_offset" in used:
+            raw = np.rint(torque * self._permille_per_nm)
+            good &= np.isfinite(raw).all(axis=1)
+            tq = np.minimum(np.maximum(np.where(np.isfinite(raw), raw, 0), -32768.0), 32767.0)
+            fields["torque"] = fields["torque_offset"] = tq.astype(np.int64)
+        if "velocity_offset" in used:
+            raw = np.rint(velocity * cpr)
+            good &= np.isfinite(raw).all(axis=1) & (np.abs(raw) <= 2147483647).all(axis=1)
+            fields["velocity_offset"] = np.where(np.isfinite(raw), raw, 0).astype(np.int64)
+        keys = {e.name: (int(e.index), e.sub) for layout in self._images[0].rpdos
+                for e in layout.entries if e.name}
+        sent = {keys[name]: fields.get(name, zeros) for name in keys}
+        bad = np.nonzero(~good)[0]
+        return sent, int(bad[0]) if len(bad) else k
+
+    def steady_commit(self, link: _DirectLink, done: int, sync_times: np.ndarray,
+                      positions: np.ndarray, velocities: np.ndarray, torques: np.ndarray,
+                      answer: list, stamp: float, beat_times: list,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Leave the master as ``done`` cycles of :meth:`sync` / :meth:`feedback` /
+        :meth:`command` would have (a block of the drives' ``run_steady``): TPDO values per cycle
+        ``positions``, ``velocities`` [increments, increments/s], ``torques`` [‰] ((done, n)),
+        the drives' last ``answer`` (``direct_sync``'s form), the hub ``stamp`` of the last frame
+        received, ``beat_times[slot]`` the heartbeats received. Returns the decoded feedback of
+        every cycle: q rad, q̇ rad/s, τ N·m ((done, n) each), as :meth:`feedback` gives it."""
+        self.cycle += done
+        self._received = self._expected
+        self._fed_direct = True
+        self._direct_rows = (link, answer)
+        img = self._img
+        for group, idx in zip(self._rx_groups, link.tpdo_rows, strict=True):
+            cols = list(zip(*[answer[i] for i in idx], strict=True))
+            for j, name in enumerate(group.fields):
+                img[name] = cols[j]
+        self._last_stamp = stamp
+        self._hb_next = self._heartbeats(sync_times[:done])[1]
+        for slot, node in enumerate(self.config.node_ids):
+            if len(beat_times[slot]):
+                self.heartbeats.beat(node, int(NmtState.OPERATIONAL), float(beat_times[slot][-1]))
+        sc = self.scaling
+        q = positions / sc.counts_per_rad
+        if self.config.torque_mode:
+            qd = velocities / sc.counts_per_rad
+        else:
+            prev = np.zeros((1, self.n)) if self._prev_q is None else self._prev_q[None, :]
+            qd = np.diff(np.concatenate([prev, q]), axis=0) / self.config.cycle_s
+            if self._prev_q is None:
+                qd[0] = 0.0
+        tau = np.zeros_like(q) if img["torque"] is self._unmapped else \
+            torques * sc.nm_per_permille
+        self._prev_q = q[-1].copy()
+        self._last_q = self._prev_q
+        sw = img["sw"]
+        if sw != self._sw_seen:
+            self._states_seen = tuple(map(_decode_state, sw))
+            self._sw_seen = sw
+        self._states_checked, self._state_checked = self._states_seen, self.state
+        return q, qd, tau
+
     # ------------------------------------------------------------------ end
 
     @property
