@@ -278,7 +278,12 @@ class ServoSim:
         if self._position_law:
             cmd = self.servo.update(ref_cmd, fb.joint)
             return ServoCommand(cmd.kind, target, cmd.velocity_offset, cmd.torque)
-        return self.servo.update(ref_cmd, predict_state(fb.joint, self.command_lead, ref_cmd.qdd))
+        # (update_ahead: predict_state then update; a compiled law does both in one call)
+        ahead = getattr(self.servo, "update_ahead", None)
+        if ahead is None:  # a law object of one's own with update() only
+            return self.servo.update(ref_cmd, predict_state(fb.joint, self.command_lead,
+                                                            ref_cmd.qdd))
+        return ahead(ref_cmd, fb.joint, self.command_lead)
 
     def cycle(
         self, ref_cmd: JointReference, ref_pos: JointReference

@@ -505,150 +505,203 @@ def _copy1(dst, src):  # pragma: no cover - compiled
         dst[r] = src[r]
 
 
+# The parts of one cycle (inlined where they are called: the block kernels compile each as
+# part of their own body, not as separate functions the caller would link and re-optimize).
+
+
+@njit(inline="always")
+def cycle_save(sp, st, ax, q, qd, qdd, hub, save):  # pragma: no cover - compiled
+    """Copy the state a cycle changes into ``save`` (the arrays of :func:`cycle_buffers`)."""
+    _copy2(save[0], sp)
+    _copy2(save[1], st)
+    _copy2(save[2], ax)
+    _copy1(save[3][0], q)
+    _copy1(save[3][1], qd)
+    _copy1(save[3][2], qdd)
+    _copy1(save[4], hub)
+
+
+@njit(inline="always")
+def cycle_restore(sp, st, ax, q, qd, qdd, hub, save):  # pragma: no cover - compiled
+    """Undo a cycle: the state :func:`cycle_save` kept."""
+    _copy2(sp, save[0])
+    _copy2(st, save[1])
+    _copy2(ax, save[2])
+    _copy1(q, save[3][0])
+    _copy1(qd, save[3][1])
+    _copy1(qdd, save[3][2])
+    _copy1(hub, save[4])
+
+
+@njit(inline="always")
+def cycle_latch(j, rx, ax, cfg, sp, st):  # pragma: no cover - compiled
+    """SYNC ``j``: latch the RPDO values ``rx[j]`` (CSP: a new interpolation interval towards
+    the clamped target, as DriveNode.new_position_target; offsets and target torque when
+    changed, as DriveSystem._apply_rpdo)."""
+    n = sp.shape[1]
+    has_tq, has_v, has_t = cfg[CFG_TQ_OFF] != 0.0, cfg[CFG_V_OFF] != 0.0, cfg[CFG_T_TARGET] != 0.0
+    for i in range(n):
+        if ax[AX_MODE, i] == 8.0:
+            raw = rx[j, RX_TARGET, i]
+            ax[AX_TARGET, i] = raw
+            target = raw + ax[AX_OFFSET, i]
+            lo = ax[AX_LO, i]
+            hi = ax[AX_HI, i]
+            ax[AX_CLAMPED, i] = 0.0
+            if lo < hi and not (lo <= target <= hi):
+                target = min(max(target, lo), hi)
+                ax[AX_CLAMPED, i] = 1.0
+            sp[SP_P_PREV, i] = st[ST_P_DEM, i]
+            st[ST_T_SINCE, i] = 0.0
+            sp[SP_P_TARGET, i] = target
+        if has_tq:
+            v = rx[j, RX_TQ_OFF, i]
+            if v != ax[AX_TQ_OFF, i]:
+                ax[AX_TQ_OFF, i] = v
+                sp[SP_T_OFF, i] = v * ax[AX_RATED, i] / 1000.0
+        if has_v:
+            v = rx[j, RX_V_OFF, i]
+            if v != ax[AX_V_OFF, i]:
+                ax[AX_V_OFF, i] = v
+                sp[SP_V_OFF, i] = v * ax[AX_CM, i]
+        if has_t:
+            v = rx[j, RX_T_TARGET, i]
+            if v != ax[AX_T_TARGET, i]:
+                ax[AX_T_TARGET, i] = v
+                sp[SP_T_TARGET, i] = v * ax[AX_RATED, i] / 1000.0
+
+
+@njit(inline="always")
+def cycle_tpdo(j, ax, sp, prm, st, qd, tx):  # pragma: no cover - compiled
+    """The TPDO values of SYNC ``j`` into ``tx[j]`` (as DriveSystem._columns)."""
+    n = sp.shape[1]
+    for i in range(n):
+        enc = st[ST_ENC, i]
+        bits = int(ax[AX_SW_BASE, i])
+        m = ax[AX_MODE, i]
+        if m == 8.0:
+            bits |= _SWB_FOLLOWS
+            fe = abs(st[ST_P_DEM, i] - enc)
+            if fe > sp[SP_FE_WINDOW, i]:
+                bits |= _SWB_FE
+            if fe <= ax[AX_TW, i]:
+                bits |= _SWB_TR
+        elif m == 9.0 or m == 10.0:
+            bits |= _SWB_FOLLOWS
+        if st[ST_SAT, i] != 0.0 or ax[AX_CLAMPED, i] != 0.0:
+            bits |= _SWB_IL
+        tx[j, TX_SW, i] = bits
+        tx[j, TX_POS, i] = enc
+        c = np.rint(qd[i] * prm[PRM_KC, i])
+        tx[j, TX_VEL, i] = min(max(c, -2147483648.0), 2147483647.0)
+        c = np.rint(st[ST_TAU_M, i] * ax[AX_PERMILLE, i])
+        tx[j, TX_TQ, i] = min(max(c, -32768.0), 32767.0)
+
+
+@njit(inline="always")
+def cycle_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature, gravity,
+                 viscous, coulomb_mean, coulomb_half, inv_smoothing, tau, drive,
+                 ws):  # pragma: no cover - compiled
+    """``steps`` inner steps with every brake open: drive loops → friction → ABA →
+    semi-implicit Euler (``st``, ``q``, ``qd``, ``qdd`` in place); the last joint torques in
+    ``tau`` (n,) N·m; ``drive``, ``ws`` scratch."""
+    n = q.shape[0]
+    for _ in range(steps):
+        drive_step(h, sp, prm, st, q, qd)
+        for i in range(n):
+            t = st[ST_OUT, i]
+            tau[i] = t
+            # friction: viscous·q̇ + (mean + half·t)·t, t = tanh(q̇/ε) (as :func:`friction`)
+            th = math.tanh(qd[i] * inv_smoothing)
+            fr = viscous[i] * qd[i] + (coulomb_mean[i] + coulomb_half[i] * th) * th
+            drive[i] = (t + ext[i]) - fr
+        aba_into(q, qd, drive, rot, pos, inertia, armature, gravity, ws, qdd)
+        for i in range(n):
+            qd[i] = qd[i] + h * qdd[i]
+        for i in range(n):
+            q[i] = q[i] + h * qd[i]
+
+
+@njit(inline="always")
+def cycle_tripped(ax, cfg, st):  # pragma: no cover - compiled
+    """The drives' supervision would act at the end of this cycle (DriveSystem._supervise: a
+    following error trip; with ``cfg[CFG_LIMITS]`` a position outside its software limits)."""
+    limits = cfg[CFG_LIMITS] != 0.0
+    trip = False
+    for i in range(st.shape[1]):
+        if st[ST_FE_TRIPPED, i] != 0.0:
+            trip = True
+        if limits and not (ax[AX_POS_LO, i] <= st[ST_ENC, i] <= ax[AX_POS_HI, i]):
+            trip = True
+    return trip
+
+
+@njit(inline="always")
+def cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb,
+                  drive_hb):  # pragma: no cover - compiled
+    """Cycle ``j``'s frames on the hub: SYNC, the TPDO burst, the master's heartbeat if
+    ``master_hb[j]``, the RPDOs, then after the period the drives' heartbeats ``drive_hb[j]``
+    (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs, master heartbeat, one per axis)."""
+    now = times[j]
+    f_rpdo = 1 + n_tpdo
+    f_mhb = f_rpdo + n_rpdo
+    _account(hub, now, costs, 0, 1, True)
+    hub[HUB_STAMP] = _account(hub, now, costs, 1, n_tpdo, False)
+    if master_hb[j]:
+        _submit(hub, now, costs, f_mhb)
+    _account(hub, now, costs, f_rpdo, n_rpdo, False)
+    later = times[j + 1]
+    for i in range(drive_hb.shape[1]):
+        if drive_hb[j, i]:
+            hub[HUB_STAMP] = _submit(hub, later, costs, f_mhb + 1 + i)
+
+
+def cycle_buffers(sp, st, ax, hub):
+    """The arrays :func:`cycle_save` fills (a tuple: sp, st, ax, (q, qd, qdd), hub shaped)."""
+    n = sp.shape[1]
+    return (np.empty_like(sp), np.empty_like(st), np.empty_like(ax), np.empty((3, n)),
+            np.empty_like(hub))
+
+
 @njit(cache=True, nogil=True)
 def run_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
                gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, rx, ax, cfg, tx,
                hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb):  # pragma: no cover - compiled
     """Up to ``k`` whole lock-step bus cycles of the drives in the steady state (every axis in
     OPERATION ENABLED, in the same cyclic mode, every brake open), each as the Python path does
-    it: at SYNC ``j`` (time ``times[j]`` s) latch the RPDO values ``rx[j]`` (CSP: a new
-    interpolation interval towards the clamped target, as DriveNode.new_position_target;
-    offsets and target torque when changed, as DriveSystem._apply_rpdo), record the TPDO
-    values into ``tx[j]`` (as DriveSystem._columns), run ``steps`` inner steps of drives and
-    plant (as :func:`run_period`), and account the cycle's frames on the hub: SYNC, the TPDO
-    burst, the master's heartbeat if ``master_hb[j]``, the RPDOs, then after the period the
-    drives' heartbeats ``drive_hb[j, i]`` (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs,
-    master heartbeat, one heartbeat per axis).
+    it: at SYNC ``j`` (time ``times[j]`` s) latch the RPDO values ``rx[j]``
+    (:func:`cycle_latch`), record the TPDO values into ``tx[j]`` (:func:`cycle_tpdo`), run
+    ``steps`` inner steps of drives and plant (:func:`cycle_period`; the joint torques after it
+    into ``tx[j, TX_TAU]``), and account the cycle's frames on the hub (:func:`cycle_account`).
 
-    Cycle ``j`` is committed only if the drives' supervision would not act on it (no following
-    error trip; with ``cfg[CFG_LIMITS]`` every position inside its software limits): otherwise
-    every array is left as before cycle ``j`` and the call returns ``j`` (the Python path then
-    runs that cycle). Returns the number of cycles run. Every array argument but the
-    constants is updated in place."""
+    Cycle ``j`` is committed only if the drives' supervision would not act on it
+    (:func:`cycle_tripped`): otherwise every array is left as before cycle ``j`` and the call
+    returns ``j`` (the Python path then runs that cycle). Returns the number of cycles run.
+    ``cfg[CFG_PLAIN]``: one period only (``k`` = 1; no SYNC work, check or frames). Every array
+    argument but the constants is updated in place."""
     n = q.shape[0]
     tau = np.empty(n)
     drive = np.empty(n)
     ws = np.empty((n, WS_PER_BODY))
-    s_sp = np.empty((sp.shape[0], n))
-    s_st = np.empty((st.shape[0], n))
-    s_ax = np.empty((ax.shape[0], n))
-    s_q = np.empty(n)
-    s_qd = np.empty(n)
-    s_qdd = np.empty(n)
-    s_hub = np.empty(hub.shape[0])
-    has_tq, has_v, has_t = cfg[CFG_TQ_OFF] != 0.0, cfg[CFG_V_OFF] != 0.0, cfg[CFG_T_TARGET] != 0.0
-    limits = cfg[CFG_LIMITS] != 0.0
     plain = cfg[CFG_PLAIN] != 0.0
-    f_rpdo = 1 + n_tpdo
-    f_mhb = f_rpdo + n_rpdo
-    f_dhb = f_mhb + 1
+    save = (np.empty_like(sp), np.empty_like(st), np.empty_like(ax), np.empty((3, n)),
+            np.empty_like(hub))
     for j in range(k):
-        _copy2(s_sp, sp)
-        _copy2(s_st, st)
-        _copy2(s_ax, ax)
-        _copy1(s_q, q)
-        _copy1(s_qd, qd)
-        _copy1(s_qdd, qdd)
-        _copy1(s_hub, hub)
-        now = times[j]
-        # --- SYNC: latch the RPDOs
-        for i in range(0 if plain else n):
-            if ax[AX_MODE, i] == 8.0:
-                raw = rx[j, RX_TARGET, i]
-                ax[AX_TARGET, i] = raw
-                target = raw + ax[AX_OFFSET, i]
-                lo = ax[AX_LO, i]
-                hi = ax[AX_HI, i]
-                ax[AX_CLAMPED, i] = 0.0
-                if lo < hi and not (lo <= target <= hi):
-                    target = min(max(target, lo), hi)
-                    ax[AX_CLAMPED, i] = 1.0
-                sp[SP_P_PREV, i] = st[ST_P_DEM, i]
-                st[ST_T_SINCE, i] = 0.0
-                sp[SP_P_TARGET, i] = target
-            if has_tq:
-                v = rx[j, RX_TQ_OFF, i]
-                if v != ax[AX_TQ_OFF, i]:
-                    ax[AX_TQ_OFF, i] = v
-                    sp[SP_T_OFF, i] = v * ax[AX_RATED, i] / 1000.0
-            if has_v:
-                v = rx[j, RX_V_OFF, i]
-                if v != ax[AX_V_OFF, i]:
-                    ax[AX_V_OFF, i] = v
-                    sp[SP_V_OFF, i] = v * ax[AX_CM, i]
-            if has_t:
-                v = rx[j, RX_T_TARGET, i]
-                if v != ax[AX_T_TARGET, i]:
-                    ax[AX_T_TARGET, i] = v
-                    sp[SP_T_TARGET, i] = v * ax[AX_RATED, i] / 1000.0
-        # --- the TPDO values (DriveSystem._columns)
-        for i in range(0 if plain else n):
-            enc = st[ST_ENC, i]
-            bits = int(ax[AX_SW_BASE, i])
-            m = ax[AX_MODE, i]
-            if m == 8.0:
-                bits |= _SWB_FOLLOWS
-                fe = abs(st[ST_P_DEM, i] - enc)
-                if fe > sp[SP_FE_WINDOW, i]:
-                    bits |= _SWB_FE
-                if fe <= ax[AX_TW, i]:
-                    bits |= _SWB_TR
-            elif m == 9.0 or m == 10.0:
-                bits |= _SWB_FOLLOWS
-            if st[ST_SAT, i] != 0.0 or ax[AX_CLAMPED, i] != 0.0:
-                bits |= _SWB_IL
-            tx[j, TX_SW, i] = bits
-            tx[j, TX_POS, i] = enc
-            c = np.rint(qd[i] * prm[PRM_KC, i])
-            tx[j, TX_VEL, i] = min(max(c, -2147483648.0), 2147483647.0)
-            c = np.rint(st[ST_TAU_M, i] * ax[AX_PERMILLE, i])
-            tx[j, TX_TQ, i] = min(max(c, -32768.0), 32767.0)
-        # --- the period (run_period)
-        for _ in range(steps):
-            drive_step(h, sp, prm, st, q, qd)
-            for i in range(n):
-                t = st[ST_OUT, i]
-                tau[i] = t
-                th = math.tanh(qd[i] * inv_smoothing)
-                fr = viscous[i] * qd[i] + (coulomb_mean[i] + coulomb_half[i] * th) * th
-                drive[i] = (t + ext[i]) - fr
-            aba_into(q, qd, drive, rot, pos, inertia, armature, gravity, ws, qdd)
-            for i in range(n):
-                qd[i] = qd[i] + h * qdd[i]
-            for i in range(n):
-                q[i] = q[i] + h * qd[i]
-        # --- the drives' supervision: stop before a cycle Python must finish
-        trip = False
-        for i in range(n):
-            if st[ST_FE_TRIPPED, i] != 0.0:
-                trip = True
-            if limits and not (ax[AX_POS_LO, i] <= st[ST_ENC, i] <= ax[AX_POS_HI, i]):
-                trip = True
-        if trip and not plain:
-            _copy2(sp, s_sp)
-            _copy2(st, s_st)
-            _copy2(ax, s_ax)
-            _copy1(q, s_q)
-            _copy1(qd, s_qd)
-            _copy1(qdd, s_qdd)
-            _copy1(hub, s_hub)
+        if not plain:
+            cycle_save(sp, st, ax, q, qd, qdd, hub, save)
+            cycle_latch(j, rx, ax, cfg, sp, st)
+            cycle_tpdo(j, ax, sp, prm, st, qd, tx)
+        # (one call site: the period's code is inlined once)
+        cycle_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
+                     gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, tau, drive, ws)
+        if not plain and cycle_tripped(ax, cfg, st):
+            cycle_restore(sp, st, ax, q, qd, qdd, hub, save)
             return j
         for i in range(n):
             tx[j, TX_TAU, i] = tau[i]
-        if plain:
-            continue
-        # --- the cycle's frames on the hub
-        _account(hub, now, costs, 0, 1, True)
-        hub[HUB_STAMP] = _account(hub, now, costs, 1, n_tpdo, False)
-        if master_hb[j]:
-            _submit(hub, now, costs, f_mhb)
-        _account(hub, now, costs, f_rpdo, n_rpdo, False)
-        later = times[j + 1]
-        for i in range(n):
-            if drive_hb[j, i]:
-                hub[HUB_STAMP] = _submit(hub, later, costs, f_dhb + i)
+        if not plain:
+            cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb)
     return k
-
 
 _PLAIN = {}
 

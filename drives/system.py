@@ -811,7 +811,7 @@ class DriveSystem:
 
     def run_steady(self, k: int, times: np.ndarray, sent: dict, master_beats: np.ndarray,
                    drive_beats: np.ndarray, costs: np.ndarray, n_tpdo: int, n_rpdo: int,
-                   ) -> tuple[int, np.ndarray, float]:
+                   fused: tuple | None = None) -> tuple[int, np.ndarray, float]:
         """Run up to ``k`` cycles as one block (only when :meth:`steady_ready`): SYNC work,
         TPDO values, drives and plant, the drives' heartbeats and the hub's accounting of
         every frame, as the direct exchange does them cycle by cycle (kernel.run_cycles),
@@ -823,7 +823,9 @@ class DriveSystem:
         master's heartbeat and each node's heartbeat, in that order. Stops before a cycle at
         whose end supervision would act (following error, software limit). Returns (cycles
         run, TPDO values (done, N_TX, n) of each cycle, hub stamp of the last frame the master
-        received in the block)."""
+        received in the block). ``fused``: (kernel, extra arguments) of a caller's loop that
+        also computes the set-points (a torque law's; it takes :func:`kernel.run_cycles`'
+        arguments, then its own, and fills ``sent`` itself from the second cycle on)."""
         lp, plant, nodes = self.loops, self.plant, self.nodes
         n = len(nodes)
         m = round(nodes[0].values[(0x1006, 0)] * 1e-6 / self.h)
@@ -849,14 +851,19 @@ class DriveSystem:
         rx = np.zeros((k, kernel.N_RX, n))
         cfg = np.zeros(kernel.N_CFG)
         # the values latched at each SYNC: what is pending now, then the block's own
-        rows = {}
+        pending = {}
         for key in sent:
-            now = np.empty((1, n), dtype=np.int64)
+            now = pending[key] = np.empty((1, n), dtype=np.int64)
             for node in nodes:
                 for pdo in node.rpdos:
                     if pdo.valid and key in pdo.keys:
                         now[0, node.i] = pdo.pending[pdo.keys.index(key)]
-            rows[key] = np.concatenate([now, np.asarray(sent[key][:k - 1], dtype=np.int64)])
+
+        def latched():
+            return {key: np.concatenate([now, np.asarray(sent[key][:k - 1], dtype=np.int64)])
+                    for key, now in pending.items()}
+
+        rows = latched()
         flags = {kernel.RX_TQ_OFF: kernel.CFG_TQ_OFF, kernel.RX_V_OFF: kernel.CFG_V_OFF,
                  kernel.RX_T_TARGET: kernel.CFG_T_TARGET}
         for key, values in rows.items():
@@ -869,11 +876,14 @@ class DriveSystem:
         tx = np.zeros((k, kernel.N_TX, n))
         hub = np.array(accounting_state(self.hub))
         q, qd, qdd = plant.q.copy(), plant.qd.copy(), plant.qdd.copy()
-        done = kernel.run_cycles(k, m, self.h, times, sp, lp.prm, lp.st, q, qd, qdd,
-                                 plant.tau_ext, *plant._chain_args, rx, ax, cfg, tx, hub,
-                                 costs, n_tpdo, n_rpdo, master_beats, drive_beats)
+        run, extra = (kernel.run_cycles, ()) if fused is None else fused
+        done = run(k, m, self.h, times, sp, lp.prm, lp.st, q, qd, qdd, plant.tau_ext,
+                   *plant._chain_args, rx, ax, cfg, tx, hub, costs, n_tpdo, n_rpdo,
+                   master_beats, drive_beats, *extra)
         if not done:
             return 0, tx[:0], 0.0
+        if fused is not None:
+            rows = latched()  # (the loop computed the set-points)
         # --- what the Python path leaves in the objects after ``done`` cycles
         plant.q, plant.qd, plant.qdd = q, qd, qdd
         for name in ("p_prev", "t_off", "v_off", "t_target"):

@@ -854,6 +854,14 @@ class CanopenMaster:
         bad = np.nonzero(~good)[0]
         return sent, int(bad[0]) if len(bad) else k
 
+    def steady_key(self, field: str) -> tuple[int, int]:
+        """The object (index, sub) the RPDO field ``field`` (``"torque"``, ...) maps."""
+        for layout in self._images[0].rpdos:
+            for e in layout.entries:
+                if e.name == field:
+                    return int(e.index), e.sub
+        raise KeyError(field)
+
     def steady_commit(self, link: _DirectLink, done: int, sync_times: np.ndarray,
                       positions: np.ndarray, velocities: np.ndarray, torques: np.ndarray,
                       answer: list, stamp: float, beat_times: list,

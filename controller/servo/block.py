@@ -5,9 +5,15 @@ for supervision to act on), the same as that many :meth:`ServoSim.cycle` calls.
 A position law's commands do not depend on the feedback, so a block's RPDO values are encoded at
 once (vectorized, the master's arithmetic), the drives' kernel latches them SYNC by SYNC, runs
 drives and plant, accounts every frame on the hub and records what the TPDOs carry; the master
-decodes those afterwards. The cycles where something else happens (a fault, a deadline of the
-heartbeat or SYNC supervision, a following error) are left to the cycle-by-cycle path: the
-block ends before them (``controller.sim.ServoSim.run_block`` then runs that cycle and goes on).
+decodes those afterwards. A torque law (PD + gravity, computed torque) needs each cycle's
+feedback: ``block_kernel.torque_cycles`` runs the drives' cycle parts and the compiled law
+(:mod:`vrc.controller.servo.law_kernels`) in one loop, decoding and encoding as the master does
+(it lives here: it calls both packages' code). It is compiled the first time a torque law runs
+in blocks, so a run of a position law never compiles it.
+
+The cycles where something else happens (a fault, a deadline of the heartbeat or SYNC
+supervision, a following error) are left to the cycle-by-cycle path: the block ends before them
+(``controller.sim.ServoSim.run_block`` then runs that cycle and goes on).
 """
 
 from __future__ import annotations
@@ -17,15 +23,19 @@ from dataclasses import dataclass
 
 import numpy as np
 from vrc.controller.servo.laws import (
+    ComputedTorqueLaw,
     DecentralizedLaw,
     FeedforwardLaw,
     JointFeedback,
     JointReference,
+    PdGravityLaw,
 )
 from vrc.drives import kernel
 
 #: the position laws whose commands the block path encodes ahead (they ignore the feedback)
 _AHEAD = (DecentralizedLaw, FeedforwardLaw)
+#: the torque laws whose compiled form runs inside the block loop (:func:`torque_cycles`)
+_INSIDE = (PdGravityLaw, ComputedTorqueLaw)
 
 
 @dataclass(frozen=True)
@@ -49,7 +59,8 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     ``ref_pos`` (k, n) rad) in one compiled call; None when not even the first can go that way
     (a torque law, a listener on the bus, a node not enabled, a heartbeat deadline now...)."""
     master, system, servo = sim.master, sim.system, sim.servo
-    if type(servo) not in _AHEAD:
+    inside = type(servo) in _INSIDE and getattr(servo, "_kernel", None) is not None
+    if type(servo) not in _AHEAD and not inside:
         return None
     link = master.steady_link()
     if link is None:
@@ -63,13 +74,20 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     if limit < 1:
         return None
     c0 = time.perf_counter()
-    # the commands of the cycles that may run, encoded as the master would send them
     k = limit
-    taus, velocity = _commands(servo, ref_cmd, k)
-    sent, good = master.steady_sent(ref_pos[:k], taus, velocity)
-    if good < 1:
-        return None
-    k = good
+    fused = None
+    if inside:  # the law runs in the loop: its torques and their RPDO values come out of it
+        taus = np.zeros((k, ref_cmd.q.shape[1]))
+        sent, _ = master.steady_sent(ref_pos[:k], taus, taus)
+        key = master.steady_key("torque")
+        sent[key] = np.zeros(sent[key].shape)
+        fused = _fused(sim, ref_cmd, k, taus, sent[key])
+    else:  # the commands of the cycles that may run, encoded as the master would send them
+        taus, velocity = _commands(servo, ref_cmd, k)
+        sent, good = master.steady_sent(ref_pos[:k], taus, velocity)
+        if good < 1:
+            return None
+        k = good
     c1 = time.perf_counter()
     hub = link.hub
     node_ids = master.config.node_ids
@@ -78,7 +96,7 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
                       *[hub.frame_cost(0x700 + nid, 1, False) for nid in node_ids]], dtype=float)
     done, tx, stamp = system.run_steady(
         k, times[:k + 1], {key: rows[:k] for key, rows in sent.items()}, master_beats[:k],
-        drive_beats[:k], costs, len(link.tpdo_costs), len(link.rpdo_costs))
+        drive_beats[:k], costs, len(link.tpdo_costs), len(link.rpdo_costs), fused)
     if not done:
         return None
     c2 = time.perf_counter()
@@ -88,8 +106,11 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
         link, done, times[:done], tx[:, kernel.TX_POS], tx[:, kernel.TX_VEL],
         tx[:, kernel.TX_TQ], answer, stamp, beats)
     c3 = time.perf_counter()
+    # the controller's time: its share of the setup, the decoding; a torque law runs inside
+    # the loop, so there the whole loop counts (drives and plant included: an upper bound)
+    spent = (c1 - c0) * done / k + (c3 - c2) + ((c2 - c1) if fused is not None else 0.0)
     return SteadyBlock(done, q, qd, taus[:done], tx[:, kernel.TX_TAU].copy(), times[1:done + 1],
-                       (c1 - c0) * done / k + (c3 - c2))
+                       spent)
 
 
 def _commands(servo: object, ref_cmd: object, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -103,3 +124,21 @@ def _commands(servo: object, ref_cmd: object, k: int) -> tuple[np.ndarray, np.nd
         cmd = servo.update(JointReference(ref_cmd.q[j], ref_cmd.qd[j], ref_cmd.qdd[j]), nothing)
         taus[j], vel[j] = cmd.torque, cmd.velocity_offset
     return taus, vel
+
+
+def _fused(sim: object, ref_cmd: object, k: int, taus: np.ndarray, sent: np.ndarray) -> tuple:
+    """The kernel and the extra arguments of a torque law's block (``DriveSystem.run_steady``'s
+    ``fused``): the law's compiled arrays, its references, the master's scaling; ``taus`` and
+    ``sent`` (k, n) receive the law's torques N·m and their RPDO values ‰."""
+    # Imported here: a run of a position law neither loads nor compiles the fused loop.
+    from vrc.controller.servo.block_kernel import torque_cycles
+
+    master, servo = sim.master, sim.servo
+    _fn, cfg, body, coef, ws, sc = servo._kernel
+    sc_ = master.scaling
+    lead = float(sim.command_lead)
+    rows = [np.ascontiguousarray(a[:k]) for a in (ref_cmd.q, ref_cmd.qd, ref_cmd.qdd)]
+    return torque_cycles, (cfg, body, coef, lead, *rows, ws, sc,
+                            np.ascontiguousarray(sc_.counts_per_rad, dtype=float),
+                            np.ascontiguousarray(master._permille_per_nm, dtype=float),
+                            taus, sent)

@@ -135,9 +135,9 @@ def _twin(puma, reference, law, steps, **kw):
 @pytest.mark.parametrize("law", JOINT_LAWS)
 def test_every_law_runs_the_same_in_blocks(puma, reference, law, monkeypatch):
     """Nominal motion in blocks of 7, 30 and 45 cycles (each crossing heartbeats of the drives
-    and of the master), then cycle by cycle: the same as cycle by cycle throughout. The
-    position laws ran every cycle of the blocks in compiled calls (torque laws: cycle by cycle
-    for now)."""
+    and of the master), then cycle by cycle: the same as cycle by cycle throughout, and every
+    cycle of the blocks ran in compiled calls (the torque laws' in the fused loop with the
+    compiled law)."""
     compiled = []
 
     def counting(*args):
@@ -149,8 +149,7 @@ def test_every_law_runs_the_same_in_blocks(puma, reference, law, monkeypatch):
     steps = [(7, None, None), (30, None, None), (45, None, None)] + [(1, None, None)] * 5
     blocks, _ = _twin(puma, reference, law, steps)
     assert [b.cycles for b in blocks] == [s[0] for s in steps]
-    if law in (ControlLaw.DECENTRALIZED, ControlLaw.FEEDFORWARD):
-        assert sum(compiled) == sum(s[0] for s in steps)
+    assert sum(compiled) == sum(s[0] for s in steps)
 
 
 def test_a_steady_block_is_one_compiled_call_across_heartbeats(puma, reference):
@@ -198,8 +197,14 @@ _FAULTS = {"following-error": _external, "drive-fault": _drive_fault,
            "lost-tpdo": _lost_tpdo, "killed-node": _kill}
 
 
-@pytest.mark.parametrize("law", [ControlLaw.DECENTRALIZED, ControlLaw.FEEDFORWARD])
-@pytest.mark.parametrize("fault", list(_FAULTS))
+_FAULT_CASES = [(law, fault) for fault in _FAULTS
+                for law in (ControlLaw.DECENTRALIZED, ControlLaw.FEEDFORWARD,
+                            ControlLaw.COMPUTED_TORQUE)
+                if not (law is ControlLaw.COMPUTED_TORQUE and fault == "following-error")]
+
+
+@pytest.mark.parametrize(("law", "fault"), _FAULT_CASES,
+                         ids=[f"{law.value}-{fault}" for law, fault in _FAULT_CASES])
 def test_faults_inside_a_block_stop_it_where_the_cycles_would(puma, reference, law, fault):
     """A fault started before a block acts inside it: the block stops after the cycle in which
     the master records it (the cycle the Python path ran), with everything the same; the stop
@@ -213,33 +218,43 @@ def test_faults_inside_a_block_stop_it_where_the_cycles_would(puma, reference, l
         assert blocks[1].cycles > 3  # (these act a while later: the block ran up to them)
 
 
+def _narrow(sim):
+    """Joint 1's software limits 0x607D narrowed to ±0.02 rad around where it is."""
+    node = sim.system.nodes[0]
+    enc = int(sim.system.loops.enc[0])
+    margin = round(0.02 * sim.system.loops.kc[0])
+    node.write(0x607D, 1, enc - margin)
+    node.write(0x607D, 2, enc + margin)
+
+
+def test_a_software_limit_in_torque_mode_stops_the_block_where_the_cycles_would(puma, reference):
+    """CST: the drive faults (EMCY reference limit) when joint 1 leaves its software limits; the
+    fused loop stops before that cycle and the Python path runs it."""
+    steps = [(10, None, None), (80, _narrow, None), (40, None, None)]
+    blocks, sim = _twin(puma, reference, ControlLaw.COMPUTED_TORQUE, steps)
+    assert [f.node for f in sim.master.faults][:1] == [1]
+    assert 3 < blocks[1].cycles < 80
+
+
 def test_targets_beyond_the_software_limits_are_clamped_alike(puma, reference):
     """CSP targets past 0x607D: the drives clamp them (and set the internal-limit bit) in the
-    block as on the Python path. Joint 1's limits are narrowed to ±0.02 rad around where it is,
-    so the motion runs into one of them."""
+    block as on the Python path (joint 1's limits narrowed: the motion runs into one)."""
     seen = []
-
-    def narrow(sim):
-        node = sim.system.nodes[0]
-        enc = int(sim.system.loops.enc[0])
-        margin = round(0.02 * sim.system.loops.kc[0])
-        node.write(0x607D, 1, enc - margin)
-        node.write(0x607D, 2, enc + margin)
 
     def look(sim):
         seen.append(sim.system.nodes[0].pos_clamped)
 
-    steps = [(10, None, None), (30, narrow, None), (20, look, None)]
+    steps = [(10, None, None), (30, _narrow, None), (20, look, None)]
     _twin(puma, reference, ControlLaw.DECENTRALIZED, steps)
     assert seen == [True, True]  # (both sims: clamped when the block ended)
 
 
 def test_the_run_loop_in_blocks_gives_the_cycle_by_cycle_trace(puma, reference):
     """ServoSim.run in blocks (no hook) against run with a do-nothing hook (the loop cycle by
-    cycle): the same trace, faults, final state and bus statistics."""
-    def run(hook, fault):
-        sim = ServoSim(puma, ControlLaw.DECENTRALIZED,
-                       master_overrides={"following_error_window": 0.01})
+    cycle, as before the block path): the same trace, faults, final state and bus statistics,
+    nominal and with a drive's heartbeat lost, on a position and a torque law."""
+    def run(hook, fault, law):
+        sim = ServoSim(puma, law, master_overrides={"following_error_window": 0.01})
         sim.start(reference.sample(0.0).q)
         fault(sim)
         try:
@@ -249,8 +264,11 @@ def test_the_run_loop_in_blocks_gives_the_cycle_by_cycle_trace(puma, reference):
         finally:
             sim.close()
 
-    for fault in (lambda s: None, _drive_heartbeat):
-        (a, hub_a, st_a), (b, hub_b, st_b) = run(None, fault), run(lambda *x: None, fault)
+    cases = [(lambda s: None, ControlLaw.DECENTRALIZED), (_drive_heartbeat,
+             ControlLaw.DECENTRALIZED), (_drive_heartbeat, ControlLaw.COMPUTED_TORQUE)]
+    for fault, law in cases:
+        (a, hub_a, st_a), (b, hub_b, st_b) = run(None, fault, law), \
+            run(lambda *x: None, fault, law)
         assert len(a.t) == len(b.t)
         assert np.abs(a.q - b.q).max() <= 1e-9 and np.array_equal(a.tau, b.tau)
         assert [(f.kind, f.node, f.time) for f in a.faults] == \
