@@ -444,53 +444,6 @@ _SWB_FOLLOWS, _SWB_FE, _SWB_TR, _SWB_IL = 1 << 12, 1 << 13, 1 << 10, 1 << 11
 
 
 @njit(cache=True, nogil=True)
-def _account(hub, now, costs, first, count, sync):  # pragma: no cover - compiled
-    """LockstepChannel.account: ``count`` frames of ``costs[first:]`` back to back from when the
-    bus is free (``sync``: the first is a SYNC, which closes the cycle statistics)."""
-    hub[HUB_TOTAL] += count
-    cursor = hub[HUB_CURSOR] if hub[HUB_CURSOR] > now else now
-    if sync:
-        if hub[HUB_START] == hub[HUB_START]:  # (NaN: no cycle started yet)
-            period = cursor - hub[HUB_START]
-            hub[HUB_S_FRAMES] = hub[HUB_FRAMES]
-            hub[HUB_S_BITS] = hub[HUB_BITS]
-            hub[HUB_S_BUSY] = hub[HUB_BUSY]
-            hub[HUB_S_PERIOD] = period
-            hub[HUB_CLOSED] = 1.0
-            load = hub[HUB_BUSY] / period if period > 0 else 0.0
-            if load > hub[HUB_MAX_LOAD]:
-                hub[HUB_MAX_LOAD] = load
-        hub[HUB_START] = cursor
-        hub[HUB_FRAMES] = 0.0
-        hub[HUB_BITS] = 0.0
-        hub[HUB_BUSY] = 0.0
-    busy = hub[HUB_BUSY]
-    bits = hub[HUB_BITS]
-    for f in range(first, first + count):
-        cursor += costs[f, 0]
-        busy += costs[f, 0]
-        bits += costs[f, 1]
-    hub[HUB_CURSOR] = cursor
-    hub[HUB_BUSY] = busy
-    hub[HUB_BITS] = bits
-    hub[HUB_FRAMES] += count
-    return cursor
-
-
-@njit(cache=True, nogil=True)
-def _submit(hub, now, costs, f):  # pragma: no cover - compiled
-    """LockstepChannel.submit of one frame (not a SYNC) under the timing model: its stamp."""
-    hub[HUB_TOTAL] += 1.0
-    start = hub[HUB_CURSOR] if hub[HUB_CURSOR] > now else now
-    cursor = start + costs[f, 0]
-    hub[HUB_CURSOR] = cursor
-    hub[HUB_FRAMES] += 1.0
-    hub[HUB_BITS] += costs[f, 1]
-    hub[HUB_BUSY] += costs[f, 0]
-    return cursor
-
-
-@njit(cache=True, nogil=True)
 def _copy2(dst, src):  # pragma: no cover - compiled
     """dst[:, :] = src (an explicit loop: numba's slice assignment costs seconds to compile)."""
     for r in range(src.shape[0]):
@@ -639,21 +592,53 @@ def cycle_tripped(ax, cfg, st):  # pragma: no cover - compiled
 @njit(inline="always")
 def cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb,
                   drive_hb):  # pragma: no cover - compiled
-    """Cycle ``j``'s frames on the hub: SYNC, the TPDO burst, the master's heartbeat if
-    ``master_hb[j]``, the RPDOs, then after the period the drives' heartbeats ``drive_hb[j]``
-    (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs, master heartbeat, one per axis)."""
+    """Cycle ``j``'s frames on the hub, in wire order: SYNC, the TPDO burst, the master's
+    heartbeat if ``master_hb[j]``, the RPDOs, then after the period the drives' heartbeats
+    ``drive_hb[j]`` (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs, master heartbeat, one per
+    axis). Each frame as LockstepChannel.submit times it (from when the bus is free; a batch of
+    ``account`` is the same: its frames follow each other); the SYNC closes the cycle."""
     now = times[j]
-    f_rpdo = 1 + n_tpdo
-    f_mhb = f_rpdo + n_rpdo
-    _account(hub, now, costs, 0, 1, True)
-    hub[HUB_STAMP] = _account(hub, now, costs, 1, n_tpdo, False)
-    if master_hb[j]:
-        _submit(hub, now, costs, f_mhb)
-    _account(hub, now, costs, f_rpdo, n_rpdo, False)
-    later = times[j + 1]
-    for i in range(drive_hb.shape[1]):
-        if drive_hb[j, i]:
-            hub[HUB_STAMP] = _submit(hub, later, costs, f_mhb + 1 + i)
+    f_mhb = 1 + n_tpdo + n_rpdo
+    last_rpdo = n_tpdo + 1 + n_rpdo
+    for p in range(last_rpdo + 1 + drive_hb.shape[1]):
+        t = now
+        if p <= n_tpdo:
+            f = p
+        elif p == n_tpdo + 1:
+            if not master_hb[j]:
+                continue
+            f = f_mhb
+        elif p <= last_rpdo:
+            f = p - 1
+        else:
+            i = p - last_rpdo - 1
+            if not drive_hb[j, i]:
+                continue
+            f = f_mhb + 1 + i
+            t = times[j + 1]
+        start = hub[HUB_CURSOR] if hub[HUB_CURSOR] > t else t
+        if p == 0 and hub[HUB_START] == hub[HUB_START]:  # (NaN: no cycle started yet)
+            period = start - hub[HUB_START]
+            hub[HUB_S_FRAMES] = hub[HUB_FRAMES]
+            hub[HUB_S_BITS] = hub[HUB_BITS]
+            hub[HUB_S_BUSY] = hub[HUB_BUSY]
+            hub[HUB_S_PERIOD] = period
+            hub[HUB_CLOSED] = 1.0
+            load = hub[HUB_BUSY] / period if period > 0 else 0.0
+            if load > hub[HUB_MAX_LOAD]:
+                hub[HUB_MAX_LOAD] = load
+        if p == 0:
+            hub[HUB_START] = start
+            hub[HUB_FRAMES] = 0.0
+            hub[HUB_BITS] = 0.0
+            hub[HUB_BUSY] = 0.0
+        hub[HUB_CURSOR] = start + costs[f, 0]
+        hub[HUB_BUSY] += costs[f, 0]
+        hub[HUB_BITS] += costs[f, 1]
+        hub[HUB_FRAMES] += 1.0
+        hub[HUB_TOTAL] += 1.0
+        if p == n_tpdo or p > last_rpdo:  # the TPDO burst's end, a drive's heartbeat
+            hub[HUB_STAMP] = hub[HUB_CURSOR]
 
 
 def cycle_buffers(sp, st, ax, hub):
