@@ -332,7 +332,9 @@ class ServoSim:
                     tau_joint[done:j], times[done:j] = part.tau_joint, part.time
                     compute += part.compute_s
                     done = j
-                    continue  # (a block ends in the steady state: nothing to check)
+                    if master.state is not MasterState.RUNNING or len(master.faults) != faults:
+                        break  # (a block that ended where the drives' supervision acted)
+                    continue
             master.sync()
             c0 = perf()
             fb = master.feedback()

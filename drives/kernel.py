@@ -428,9 +428,10 @@ N_RX = 4
  AX_POS_HI, AX_TARGET, AX_TQ_OFF, AX_V_OFF, AX_T_TARGET, AX_CLAMPED) = range(16)
 N_AX = 16
 # Flags of ``cfg``: which RPDO objects are mapped, whether software limits are watched, and
-# PLAIN: one period of drives and plant only (no SYNC work, no supervision check, no frames)
-CFG_TQ_OFF, CFG_V_OFF, CFG_T_TARGET, CFG_LIMITS, CFG_PLAIN = range(5)
-N_CFG = 5
+# PLAIN: one period of drives and plant only (no SYNC work, no supervision check, no frames);
+# TRIPPED (set by the kernel): the last cycle run ended where the drives' supervision acts
+CFG_TQ_OFF, CFG_V_OFF, CFG_T_TARGET, CFG_LIMITS, CFG_PLAIN, CFG_TRIPPED = range(6)
+N_CFG = 6
 # Per-cycle TPDO values of ``tx`` (k, N_TX, n): statusword, position actual [increments],
 # velocity actual [increments/s], torque actual [‰]; and the joint torque after the period.
 TX_SW, TX_POS, TX_VEL, TX_TQ, TX_TAU = range(5)
@@ -460,30 +461,6 @@ def _copy1(dst, src):  # pragma: no cover - compiled
 
 # The parts of one cycle (inlined where they are called: the block kernels compile each as
 # part of their own body, not as separate functions the caller would link and re-optimize).
-
-
-@njit(inline="always")
-def cycle_save(sp, st, ax, q, qd, qdd, hub, save):  # pragma: no cover - compiled
-    """Copy the state a cycle changes into ``save`` (the arrays of :func:`cycle_buffers`)."""
-    _copy2(save[0], sp)
-    _copy2(save[1], st)
-    _copy2(save[2], ax)
-    _copy1(save[3][0], q)
-    _copy1(save[3][1], qd)
-    _copy1(save[3][2], qdd)
-    _copy1(save[4], hub)
-
-
-@njit(inline="always")
-def cycle_restore(sp, st, ax, q, qd, qdd, hub, save):  # pragma: no cover - compiled
-    """Undo a cycle: the state :func:`cycle_save` kept."""
-    _copy2(sp, save[0])
-    _copy2(st, save[1])
-    _copy2(ax, save[2])
-    _copy1(q, save[3][0])
-    _copy1(qd, save[3][1])
-    _copy1(qdd, save[3][2])
-    _copy1(hub, save[4])
 
 
 @njit(inline="always")
@@ -590,17 +567,18 @@ def cycle_tripped(ax, cfg, st):  # pragma: no cover - compiled
 
 
 @njit(inline="always")
-def cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb,
-                  drive_hb):  # pragma: no cover - compiled
+def cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb,
+                  after):  # pragma: no cover - compiled
     """Cycle ``j``'s frames on the hub, in wire order: SYNC, the TPDO burst, the master's
     heartbeat if ``master_hb[j]``, the RPDOs, then after the period the drives' heartbeats
     ``drive_hb[j]`` (``costs`` rows: SYNC, n_tpdo TPDOs, n_rpdo RPDOs, master heartbeat, one per
-    axis). Each frame as LockstepChannel.submit times it (from when the bus is free; a batch of
+    axis; ``after`` False: not those heartbeats, the Python supervision then sends them).
+    Each frame as LockstepChannel.submit times it (from when the bus is free; a batch of
     ``account`` is the same: its frames follow each other); the SYNC closes the cycle."""
     now = times[j]
     f_mhb = 1 + n_tpdo + n_rpdo
     last_rpdo = n_tpdo + 1 + n_rpdo
-    for p in range(last_rpdo + 1 + drive_hb.shape[1]):
+    for p in range(last_rpdo + 1 + (drive_hb.shape[1] if after else 0)):
         t = now
         if p <= n_tpdo:
             f = p
@@ -641,13 +619,6 @@ def cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb,
             hub[HUB_STAMP] = hub[HUB_CURSOR]
 
 
-def cycle_buffers(sp, st, ax, hub):
-    """The arrays :func:`cycle_save` fills (a tuple: sp, st, ax, (q, qd, qdd), hub shaped)."""
-    n = sp.shape[1]
-    return (np.empty_like(sp), np.empty_like(st), np.empty_like(ax), np.empty((3, n)),
-            np.empty_like(hub))
-
-
 @njit(cache=True, nogil=True)
 def run_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
                gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, rx, ax, cfg, tx,
@@ -659,9 +630,10 @@ def run_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inert
     ``steps`` inner steps of drives and plant (:func:`cycle_period`; the joint torques after it
     into ``tx[j, TX_TAU]``), and account the cycle's frames on the hub (:func:`cycle_account`).
 
-    Cycle ``j`` is committed only if the drives' supervision would not act on it
-    (:func:`cycle_tripped`): otherwise every array is left as before cycle ``j`` and the call
-    returns ``j`` (the Python path then runs that cycle). Returns the number of cycles run.
+    When the drives' supervision would act at the end of a cycle (:func:`cycle_tripped`) the
+    block ends with it: its frames up to the RPDOs are accounted, ``cfg[CFG_TRIPPED]`` is set,
+    and the rest of that cycle (the supervision, its heartbeats) is left to the Python path
+    (``DriveSystem.supervise_after``). Returns the number of cycles run.
     ``cfg[CFG_PLAIN]``: one period only (``k`` = 1; no SYNC work, check or frames). Every array
     argument but the constants is updated in place."""
     n = q.shape[0]
@@ -669,23 +641,23 @@ def run_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, inert
     drive = np.empty(n)
     ws = np.empty((n, WS_PER_BODY))
     plain = cfg[CFG_PLAIN] != 0.0
-    save = (np.empty_like(sp), np.empty_like(st), np.empty_like(ax), np.empty((3, n)),
-            np.empty_like(hub))
+    cfg[CFG_TRIPPED] = 0.0
     for j in range(k):
         if not plain:
-            cycle_save(sp, st, ax, q, qd, qdd, hub, save)
             cycle_latch(j, rx, ax, cfg, sp, st)
             cycle_tpdo(j, ax, sp, prm, st, qd, tx)
         # (one call site: the period's code is inlined once)
         cycle_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia, armature,
                      gravity, viscous, coulomb_mean, coulomb_half, inv_smoothing, tau, drive, ws)
-        if not plain and cycle_tripped(ax, cfg, st):
-            cycle_restore(sp, st, ax, q, qd, qdd, hub, save)
-            return j
         for i in range(n):
             tx[j, TX_TAU, i] = tau[i]
-        if not plain:
-            cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb)
+        if plain:
+            continue
+        tripped = cycle_tripped(ax, cfg, st)
+        cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb, not tripped)
+        if tripped:
+            cfg[CFG_TRIPPED] = 1.0
+            return j + 1
     return k
 
 _PLAIN = {}

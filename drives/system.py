@@ -811,7 +811,7 @@ class DriveSystem:
 
     def run_steady(self, k: int, times: np.ndarray, sent: dict, master_beats: np.ndarray,
                    drive_beats: np.ndarray, costs: np.ndarray, n_tpdo: int, n_rpdo: int,
-                   fused: tuple | None = None) -> tuple[int, np.ndarray, float]:
+                   fused: tuple | None = None) -> tuple[int, np.ndarray, float, bool]:
         """Run up to ``k`` cycles as one block (only when :meth:`steady_ready`): SYNC work,
         TPDO values, drives and plant, the drives' heartbeats and the hub's accounting of
         every frame, as the direct exchange does them cycle by cycle (kernel.run_cycles),
@@ -820,10 +820,12 @@ class DriveSystem:
         (each latched at the next SYNC; the last ones are left pending); ``master_beats`` (k,)
         and ``drive_beats`` (k, n) bool: the heartbeats on the bus (:meth:`heartbeat_plan`);
         ``costs`` (frames, 2): duration s and bits of the SYNC, the TPDOs, the RPDOs, the
-        master's heartbeat and each node's heartbeat, in that order. Stops before a cycle at
-        whose end supervision would act (following error, software limit). Returns (cycles
-        run, TPDO values (done, N_TX, n) of each cycle, hub stamp of the last frame the master
-        received in the block). ``fused``: (kernel, extra arguments) of a caller's loop that
+        master's heartbeat and each node's heartbeat, in that order. Ends with a cycle at
+        whose end supervision acts (following error, software limit): that cycle is run up to
+        its supervision, which the caller then runs with :meth:`supervise_after` (after the
+        master has taken the block's feedback). Returns (cycles run, TPDO values (done, N_TX,
+        n) of each cycle, hub stamp of the last frame the master received in the block,
+        whether it ended so). ``fused``: (kernel, extra arguments) of a caller's loop that
         also computes the set-points (a torque law's; it takes :func:`kernel.run_cycles`'
         arguments, then its own, and fills ``sent`` itself from the second cycle on)."""
         lp, plant, nodes = self.loops, self.plant, self.nodes
@@ -881,7 +883,8 @@ class DriveSystem:
                    *plant._chain_args, rx, ax, cfg, tx, hub, costs, n_tpdo, n_rpdo,
                    master_beats, drive_beats, *extra)
         if not done:
-            return 0, tx[:0], 0.0
+            return 0, tx[:0], 0.0, False
+        tripped = bool(cfg[kernel.CFG_TRIPPED])
         if fused is not None:
             rows = latched()  # (the loop computed the set-points)
         # --- what the Python path leaves in the objects after ``done`` cycles
@@ -902,14 +905,19 @@ class DriveSystem:
                 beats = np.nonzero(master_beats[:done])[0]
                 if len(beats):
                     entry[2] = float(times[beats[-1]])
-            node.hb_next = _heartbeats(node, times[1:done + 1])[1]
+            node.hb_next = _heartbeats(node, times[1:done + (not tripped)])[1]
         self.sync_watch.seen_all(self._node_ids, float(times[done - 1]))
         self.tau_joint = tx[done - 1, kernel.TX_TAU].copy()
         self._steps += done * m
         self.time = self._steps * self.h
         self.hub.time = self.time
         set_accounting_state(self.hub, hub.tolist())
-        return done, tx[:done], float(hub[kernel.HUB_STAMP])
+        return done, tx[:done], float(hub[kernel.HUB_STAMP]), tripped
+
+    def supervise_after(self) -> None:
+        """The supervision at the end of the last cycle of a block that ended where it acts
+        (:meth:`run_steady`), as :meth:`advance` runs it."""
+        self._supervise()
 
     def steady_answer(self, tx_row: np.ndarray) -> list[tuple]:
         """The answer :meth:`direct_sync` gave at a block's cycle whose TPDO values are

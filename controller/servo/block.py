@@ -94,17 +94,20 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     costs = np.array([*link.sync_cost, *link.tpdo_costs, *link.rpdo_costs,
                       hub.frame_cost(0x700 + (master.config.master_node & 0x7F), 1, False),
                       *[hub.frame_cost(0x700 + nid, 1, False) for nid in node_ids]], dtype=float)
-    done, tx, stamp = system.run_steady(
+    done, tx, stamp, tripped = system.run_steady(
         k, times[:k + 1], {key: rows[:k] for key, rows in sent.items()}, master_beats[:k],
         drive_beats[:k], costs, len(link.tpdo_costs), len(link.rpdo_costs), fused)
     if not done:
         return None
     c2 = time.perf_counter()
     answer = system.steady_answer(tx[done - 1])
-    beats = [times[1:done + 1][drive_beats[:done, i]] for i in range(drive_beats.shape[1])]
+    ran = done - tripped  # the cycles whose heartbeats the kernel sent
+    beats = [times[1:ran + 1][drive_beats[:ran, i]] for i in range(drive_beats.shape[1])]
     q, qd, _ = master.steady_commit(
         link, done, times[:done], tx[:, kernel.TX_POS], tx[:, kernel.TX_VEL],
         tx[:, kernel.TX_TQ], answer, stamp, beats)
+    if tripped:  # the last cycle's supervision, in Python (a fault, EMCY, heartbeats...)
+        system.supervise_after()
     c3 = time.perf_counter()
     # the controller's time: its share of the setup, the decoding; a torque law runs inside
     # the loop, so there the whole loop counts (drives and plant included: an upper bound)

@@ -28,9 +28,9 @@ def torque_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, in
     (law_kernels, the law's arrays ``law_cfg``, ``body``, ``coef``, ``ws``, ``sc``), the master
     encodes it (‰ = rint(τ·``ppn``), INTEGER16; into ``sent[j]``, the torque into ``taus[j]``),
     latched at the next SYNC; drives and plant run the period, the hub accounts the frames
-    (``kernel.cycle_account``). The other arguments and the stop rule (before a cycle the
-    drives' supervision would act on, or one whose torque is not finite): as
-    ``kernel.run_cycles``. Returns the number of cycles run."""
+    (``kernel.cycle_account``). The other arguments and the end of a block where the drives'
+    supervision acts: as ``kernel.run_cycles``; a cycle whose torque is not finite is left
+    to the Python path untouched. Returns the number of cycles run."""
     n = q.shape[0]
     tau = np.empty(n)
     drive = np.empty(n)
@@ -38,12 +38,11 @@ def torque_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, in
     f_q = np.empty(n)
     f_qd = np.empty(n)
     cmd = np.empty(n)
-    save = (np.empty_like(sp), np.empty_like(st), np.empty_like(ax), np.empty((3, n)),
-            np.empty_like(hub))
     ct = int(law_cfg[law_kernels.CFG_LAW]) == law_kernels.LAW_COMPUTED_TORQUE
+    cfg[kernel.CFG_TRIPPED] = 0.0
     for j in range(k):
-        kernel.cycle_save(sp, st, ax, q, qd, qdd, hub, save)
-        kernel.cycle_latch(j, rx, ax, cfg, sp, st)
+        # (in CST the TPDO values do not depend on what the SYNC latches: the law first, so
+        # that a cycle whose torque is not finite is left untouched to the Python path)
         kernel.cycle_tpdo(j, ax, sp, prm, st, qd, tx)
         # the master's decoding (CycleFeedback: q, q̇ from position and velocity actual)
         for i in range(n):
@@ -55,10 +54,11 @@ def torque_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, in
         else:
             law_kernels.pd_gravity_torque(law_cfg, body, coef, lead, r_q[j], r_qd[j], r_qdd[j],
                                           f_q, f_qd, ws, sc, cmd)
-        finite = True
-        for i in range(n):  # the master's encoding: ‰, rounded half to even, INTEGER16
+        for i in range(n):
             if not math.isfinite(cmd[i]):
-                finite = False
+                return j
+        kernel.cycle_latch(j, rx, ax, cfg, sp, st)
+        for i in range(n):  # the master's encoding: ‰, rounded half to even, INTEGER16
             c = np.rint(cmd[i] * ppn[i])
             sent[j, i] = min(max(c, -32768.0), 32767.0)
             taus[j, i] = cmd[i]
@@ -67,10 +67,12 @@ def torque_cycles(k, steps, h, times, sp, prm, st, q, qd, qdd, ext, rot, pos, in
         kernel.cycle_period(steps, h, sp, prm, st, q, qd, qdd, ext, rot, pos, inertia,
                             armature, gravity, viscous, coulomb_mean, coulomb_half,
                             inv_smoothing, tau, drive, aws)
-        if not finite or kernel.cycle_tripped(ax, cfg, st):
-            kernel.cycle_restore(sp, st, ax, q, qd, qdd, hub, save)
-            return j
         for i in range(n):
             tx[j, kernel.TX_TAU, i] = tau[i]
-        kernel.cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb)
+        tripped = kernel.cycle_tripped(ax, cfg, st)
+        kernel.cycle_account(j, times, hub, costs, n_tpdo, n_rpdo, master_hb, drive_hb,
+                             not tripped)
+        if tripped:
+            cfg[kernel.CFG_TRIPPED] = 1.0
+            return j + 1
     return k
