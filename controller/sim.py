@@ -209,6 +209,8 @@ class ServoSim:
         self.system: DriveSystem | None = None
         self.master: CanopenMaster | None = None
         self.block_compute_s = 0.0  # s, the controller's wall time in run_block
+        #: the last run_block's stretches: (cycles, controller wall s), compiled or one cycle
+        self.block_costs: list[tuple[int, float]] = []
 
     # ------------------------------------------------------------------ building
 
@@ -322,6 +324,7 @@ class ServoSim:
         faults = len(master.faults)
         done = 0
         compute = 0.0
+        costs = self.block_costs = []  # (cycles, controller s) per stretch, in order
         perf = time.perf_counter
         while done < k:
             if fast:
@@ -331,6 +334,7 @@ class ServoSim:
                     q[done:j], qd[done:j], tau[done:j] = part.q, part.qd, part.tau
                     tau_joint[done:j], times[done:j] = part.tau_joint, part.time
                     compute += part.compute_s
+                    costs.append((part.cycles, part.compute_s))
                     done = j
                     if master.state is not MasterState.RUNNING or len(master.faults) != faults:
                         break  # (a block that ended where the drives' supervision acted)
@@ -340,7 +344,9 @@ class ServoSim:
             fb = master.feedback()
             cmd = self.command_for(fb, ref_cmd.row(done), ref_pos[done])
             image = master.prepare(cmd)
-            compute += perf() - c0
+            spent = perf() - c0
+            compute += spent
+            costs.append((1, spent))
             master.transmit(image)
             system.advance(self.profile.cycle_s)
             q[done], qd[done], tau[done] = fb.q, fb.qd, cmd.torque
@@ -406,7 +412,8 @@ class ServoSim:
     def _run_blocks(self, ref_cmd: JointBlock, p_q: np.ndarray, ts: np.ndarray,
                     stop_after_fault_s: float) -> tuple:
         """:meth:`run`'s loop through :meth:`run_block`: (cycles, q, q̇, τ, compute_s per cycle);
-        a block's controller time is spread evenly over its cycles."""
+        a compiled stretch's controller time is spread evenly over its cycles
+        (:attr:`block_costs`), a cycle run in Python has its own."""
         master = self.master
         steps = len(ts)
         parts, compute = [], []
@@ -415,10 +422,9 @@ class ServoSim:
         while k <= last:
             # (a fault already recorded: one cycle, so that the stop is timed from it)
             end = k + 1 if master.faults and stop_at is None else last + 1
-            spent = self.block_compute_s
             part = self.run_block(_rows(ref_cmd, k, end), p_q[k:end])
             parts.append(part)
-            compute.append(np.full(part.cycles, (self.block_compute_s - spent) / part.cycles))
+            compute.extend(np.full(c, s / c) for c, s in self.block_costs)
             k += part.cycles
             t = float(ts[k - 1])
             if master.faults and stop_at is None:

@@ -63,9 +63,11 @@ def run(quick: bool = False) -> BenchReport:
     notes = ("lock-step, full PDO exchange, 6 drives + plant at 4 kHz; real-time factor = "
              "simulated s / wall s (median of runs; 'CPU s': the loop's own thread CPU time, "
              "which a busy shared host does not inflate as much); controller cycle = decode + "
-             "law + encode (on the block path of the position laws, where many cycles run in "
-             "one compiled call, the block's controller time — its set-points encoded, its "
-             "feedback decoded, vectorized — divided by its cycles); "
+             "law + encode (on the block path, where many cycles run in one compiled call, "
+             "the block's controller time divided by its cycles: for the position laws their "
+             "set-points encoded and feedback decoded, vectorized; for the torque laws, whose "
+             "law runs inside the compiled loop, the whole loop, drives and plant included, "
+             "an upper bound); "
              "period = drive loops + plant over one 4 ms bus period (16 inner steps)")
     return BenchReport("servo", tuple(rows), notes)
 
