@@ -203,8 +203,10 @@ class ServoSim:
         self.plant = self.plant if self.plant is not None else self.robot
         self.params = self.params if self.params is not None else axis_params(self.robot)
         if self.servo is None:
+            # (compiled=False: the laws' Pinocchio reference path too, nothing compiled)
             self.servo = make_law(self.law, self.model, self.gains or self.robot.gains,
-                                  cell=self.cell)
+                                  cell=self.cell,
+                                  compiled=False if self.compiled is False else None)
         self._position_law = self.law.setpoint is SetpointKind.POSITION
         self.system: DriveSystem | None = None
         self.master: CanopenMaster | None = None

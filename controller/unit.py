@@ -315,16 +315,18 @@ class ControlUnit:
             from vrc.controller.sim import ServoSim  # here: the drive stack, for full fidelity
 
             world = self.cell_monitor.contact if self.cell_monitor else None
+            compiled = self._compiled_kernels()
             try:
                 servo = ServoSim(self.robot, self.law, plant=self.plant, cell=self.cell,
-                                 world=world)
+                                 world=world, compiled=compiled)
             except ServoError as exc:
                 raise UsageError(f"--control {self.law.value}: {exc}") from None
-            # the compiled drive kernels loaded (numba's cache) now, while the unit is built:
-            # start-up, not the run (the drive system would load them at drives on)
-            from vrc.drives import kernel
+            if compiled is not False:
+                # the compiled drive kernels loaded (numba's cache) now, while the unit is
+                # built: start-up, not the run (the drive system would load them at drives on)
+                from vrc.drives import kernel
 
-            kernel.warm_up()
+                kernel.warm_up()
             return servo
         if not self.law.is_joint_space or self.cell is not None:
             raise UsageError(f"--bus {self.options.bus}: the work cell and the task-space laws "
@@ -337,6 +339,24 @@ class ControlUnit:
             raise UsageError(f"--bus: {exc}") from None
         return LiveServo(self.robot, self.law, plant=self.plant, interface=interface,
                          channel=channel)
+
+    def _compiled_kernels(self) -> bool | None:
+        """None: the compiled kernels (from numba's cache, compiled first when missing);
+        False: this run's drives and laws on their Python reference path, because the kernels
+        are not cached yet and a background process compiles them (controller/kernel_tier.py).
+        Decided once per unit."""
+        if not hasattr(self, "_kernel_choice"):
+            from vrc.controller import kernel_tier
+            from vrc.drives import kernel
+
+            first = kernel_tier.compile_first(self.law.value, realtime=self.options.realtime)
+            self._kernel_choice = None if first or not kernel.AVAILABLE else False
+            if self._kernel_choice is False:
+                print("vrc: the compiled kernels are not in numba's cache yet: this run's drives"
+                      " and control law run on their Python reference path (the same results),"
+                      " and a background process compiles them for the next runs",
+                      file=sys.stderr, flush=True)
+        return self._kernel_choice
 
     def _servo_time(self) -> float:
         """The unit's clock: the servo layer's (restarted with each new bus after drives off,
