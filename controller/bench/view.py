@@ -49,6 +49,7 @@ SEGMENT_S = 2.0  # s of wall time per segment of the alternating run
 SEGMENT_SKIP_S = 0.5  # s at the start of a segment left out (the browser settles 0.25 s)
 SETTLE_S = 2.0  # s of wall time between opening the page (or the last run) and the run
 RENDER_S = 8.0  # s of wall time per renderer-alone measurement
+QUIET_CORES = 0.2  # browser CPU [cores] under which a page open with the arm still has settled
 _CHROMIUM_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
 _LOAD_TIMEOUT_MS = 120_000
 
@@ -107,15 +108,19 @@ def _browser_cpu(pids: list[int]) -> float:
     return sum(_proc_cpu(pid) for pid in pids)
 
 
-def _browser_quiet(timeout_s: float = 30.0) -> None:
-    """Wait (≤ ``timeout_s``) until the browser's processes use under 5 % of a core."""
-    end = time.perf_counter() + timeout_s
-    while time.perf_counter() < end:
+def _browser_quiet(timeout_s: float = 30.0) -> float:
+    """Wait (≤ ``timeout_s``) until the browser's processes use under :data:`QUIET_CORES` over
+    a second: a page just loaded goes on compiling shaders and drawing its first frames (on
+    this machine for 2 to 20 s, at up to 1.5 cores), a closed one goes on costing for seconds;
+    neither belongs to the run. Returns the wait [s]."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout_s:
         pids = _browser_pids()
         c0 = _browser_cpu(pids)
-        time.sleep(0.5)
-        if _browser_cpu(pids) - c0 < 0.025:
-            return
+        time.sleep(1.0)
+        if _browser_cpu(pids) - c0 < QUIET_CORES:
+            break
+    return time.perf_counter() - t0
 
 
 def _fps() -> float | None:
@@ -156,8 +161,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
                     break
                 time.sleep(0.05)
     time.sleep(SETTLE_S)  # the browser's work on the page load (or the last close) dies down
-    if page is None and browser is not None:
-        _browser_quiet()  # a page closed by the last run goes on costing for seconds
+    quiet = _browser_quiet() if browser is not None else 0.0
     try:
         load = os.getloadavg()[0]
         frames0 = view.frames if view is not None else 0
@@ -179,7 +183,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
             view.close()
     return {"rtf": summary.simulated_s / wall, "frames": frames, "feed": 100 * others / main,
             "view": 100 * view_cpu / main, "load": load, "cpu": main / summary.simulated_s,
-            "browser": browser_cpu / wall}
+            "browser": browser_cpu / wall, "quiet": quiet}
 
 
 def _alternating(program: Path, browser) -> list[float]:
@@ -223,6 +227,7 @@ def _alternating(program: Path, browser) -> list[float]:
         page.goto(view.url, timeout=_LOAD_TIMEOUT_MS)
         page.wait_for_selector("text=q [deg]", timeout=_LOAD_TIMEOUT_MS)
         time.sleep(SETTLE_S)
+        _browser_quiet()
         switcher = threading.Thread(target=switch, name="bench-switch", daemon=True)
         switcher.start()
         unit.run()
@@ -266,6 +271,8 @@ def _renderer_alone(browser) -> dict[str, float]:
         for case in ("still", "moving"):
             moving["on"] = case == "moving"
             time.sleep(SETTLE_S)
+            if case == "still":
+                _browser_quiet()
             pids = _browser_pids()
             c0, w0 = _browser_cpu(pids), time.perf_counter()
             time.sleep(RENDER_S)
@@ -317,7 +324,8 @@ def run(quick: bool = False) -> BenchReport:
                 print(f"view bench: repeat {k + 1}/{repeats} {mode:7s} rtf {r['rtf']:.3f} "
                       f"load {r['load']:.2f} loop cpu/sim s {r['cpu']:.3f} "
                       f"frames {r['frames']} feed cpu {r['feed']:.2f} % "
-                      f"view process cpu {r['view']:.1f} % browser {r['browser']:.2f} cores",
+                      f"view process cpu {r['view']:.1f} % browser {r['browser']:.2f} cores "
+                      f"(quiet after {r['quiet']:.0f} s)",
                       file=sys.stderr, flush=True)
         alternating = [] if browser is None else _alternating(program, browser)
         alone = {} if browser is None else _renderer_alone(browser)

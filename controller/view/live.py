@@ -46,6 +46,7 @@ SWITCH_INTERVAL_S = 0.001  # in the view process only (see open_server)
 START_TIMEOUT_S = 120.0  # the view process imports viser and Pinocchio: slow on a busy machine
 _PATH_SAMPLES = 120  # points per planned trajectory
 _LOG_BACKLOG = 64  # pendant console lines kept for the view process when it lags
+_SERVER_LOCK = threading.Lock()  # one viser server constructed at a time (see open_server)
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,8 +154,12 @@ def open_server(port: int, title: str):
     # only the view's own threads run here (the view process, or a replay): a short GIL switch
     # interval keeps the server's I/O thread responsive while the drawing thread works
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
+    from vrc.controller.view.client import our_client
+
     try:
-        server = viser.ViserServer(host="127.0.0.1", port=port, label=title, verbose=False)
+        # the page with our script first (software WebGL: no antialiasing, fewer pixels)
+        with _SERVER_LOCK, our_client():
+            server = viser.ViserServer(host="127.0.0.1", port=port, label=title, verbose=False)
     except OSError as exc:
         raise UsageError(f"--view: cannot serve on 127.0.0.1:{port}: {exc}") from None
     server.gui.configure_theme(control_width="large")

@@ -4,7 +4,11 @@ Playwright (the system browser; Playwright downloads nothing).
 - `vrc run --realtime --view`: the joint values on the page change as the program moves the arm,
   and the page draws no faster than the display rate (its animation frames are paced);
 - `vrc pendant --view`: pressing the page's J1 "+" button jogs the arm by the jog step, and the
-  terminal shows that the line went through the pendant's command path.
+  terminal shows that the line went through the pendant's command path;
+- the page's own script (controller/view/client.py): under this software WebGL the run's 3-D
+  canvas has no antialiasing and a lower pixel ratio; the pendant's page, opened with a GPU's
+  renderer name (the WebGL debug string faked before the page's scripts run), keeps viser's
+  defaults.
 
 Screenshots go to $VRC_VIEW_SHOTS (default: the test's temporary folder). Bounded by time-outs;
 they assert behaviour, never timing.
@@ -23,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from vrc.controller.view.client import SOFTWARE_DPR
 from vrc.controller.view.live import DEFAULT_FPS
 
 from tests.integration.conftest import PROGRAMS
@@ -45,6 +50,27 @@ FRAME_STAMPS = """() => new Promise(done => {
                         else done(stamps); };
   requestAnimationFrame(frame);
 })"""
+# the WebGL canvas of viser's scene (the page's other canvases are 2-D overlays)
+CANVAS = """() => {
+  for (const c of document.querySelectorAll('canvas')) {
+    if (c.width === 0 || c.clientWidth === 0) continue;  // (asking would make it a WebGL one)
+    const gl = c.getContext('webgl2');
+    if (gl)
+      return {width: c.width, css: c.clientWidth, antialias: gl.getContextAttributes().antialias,
+              samples: gl.getParameter(gl.SAMPLES)};
+  }
+  return null;
+}"""
+# the renderer name as a page on a GPU would read it
+FAKE_GPU = """(() => {
+  for (const P of [WebGLRenderingContext.prototype, WebGL2RenderingContext.prototype]) {
+    const get = P.getParameter;
+    P.getParameter = function (p) {  // 0x9246: UNMASKED_RENDERER_WEBGL
+      return p === 0x9246 ? 'ANGLE (NVIDIA GeForce)' : get.call(this, p);
+    };
+  }
+})();"""
+
 
 
 def _shots(tmp_path: Path) -> Path:
@@ -117,15 +143,19 @@ def _wait(page, condition, timeout_s: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def _open(browser, url: str):
+def _open(browser, url: str, init_script: str | None = None):
     page = browser.new_page(viewport={"width": 1000, "height": 760})
+    if init_script is not None:
+        page.add_init_script(init_script)
     page.goto(url, timeout=LOAD_TIMEOUT_MS)
     page.wait_for_selector("text=q [deg]", timeout=LOAD_TIMEOUT_MS)
     return page
 
 
 def test_run_view_follows_the_arm(browser, tmp_path):
-    vrc = Vrc("run", str(PROGRAMS / "pack.pdl"), "--realtime", "--cycles", "8", "--view", "0")
+    # 40 cycles (2 min of motion): on a loaded machine the page may take tens of seconds to
+    # load, and the arm must still be moving then; the test ends the run once it has moved
+    vrc = Vrc("run", str(PROGRAMS / "pack.pdl"), "--realtime", "--cycles", "40", "--view", "0")
     try:
         page = _open(browser, vrc.url)
         first = _wait(page, lambda: _joints(page), 60, "the joint table")
@@ -141,6 +171,14 @@ def test_run_view_follows_the_arm(browser, tmp_path):
         text = page.evaluate("document.body.innerText")
         assert "program pack" in text and "RUNNING" in text
         assert re.search(r"line \d+", text)
+        # this browser rasterizes WebGL in software: the page's script (controller/view/client.py)
+        # dropped antialiasing and drew the canvas at SOFTWARE_DPR of the page's pixels
+        info = page.evaluate("window.__vrcClient")
+        assert info["software"] is True and "swiftshader" in info["renderer"].lower()
+        canvas = _wait(page, lambda: page.evaluate(CANVAS), 60, "the 3-D canvas")
+        assert canvas["antialias"] is False and canvas["samples"] == 0
+        assert canvas["width"] == pytest.approx(SOFTWARE_DPR * canvas["css"], abs=1.0)
+        assert f"fixedDpr={SOFTWARE_DPR:g}" in page.url
         page.screenshot(path=str(_shots(tmp_path) / "run_view.png"))
         assert np.abs(moved - first).max() > 1.0
         page.close()
@@ -151,7 +189,14 @@ def test_run_view_follows_the_arm(browser, tmp_path):
 def test_web_pendant_button_jogs_the_arm(browser, tmp_path):
     vrc = Vrc("pendant", "--view", "0", stdin=True)
     try:
-        page = _open(browser, vrc.url)
+        # as a browser with a GPU would see it: the page's script keeps viser's defaults
+        page = _open(browser, vrc.url, FAKE_GPU)
+        info = page.evaluate("window.__vrcClient")
+        assert info["software"] is False and "NVIDIA" in info["renderer"]
+        canvas = _wait(page, lambda: page.evaluate(CANVAS), 60, "the 3-D canvas")
+        assert canvas["antialias"] is True and canvas["samples"] > 0
+        assert canvas["width"] >= 0.75 * canvas["css"]  # viser's own (adaptive) pixel ratio
+        assert "fixedDpr" not in page.url
         before = _wait(page, lambda: _joints(page), 60, "the joint table")
         plus = page.locator("xpath=//label[normalize-space()='J1']/../../following-sibling::div"
                             "//button[normalize-space()='+']")
@@ -168,3 +213,4 @@ def test_web_pendant_button_jogs_the_arm(browser, tmp_path):
     assert "vrc> jog J1 +   (web)" in out, out
     status = [line for line in out.splitlines() if line.startswith("drives ON")]
     assert status and re.search(r"\| J\s+5\.00\s", status[-1]), status
+
