@@ -9,6 +9,10 @@ WebGL, when both are installed). The view is opened exactly as `vrc run --view` 
 order of the three rotates from repeat to repeat and each repeat's slowdowns are taken against
 that repeat's own run without a view (paired); the figures are medians over the repeats.
 
+Before each run with a browser the bench waits until the browser is quiet
+(:func:`_browser_quiet`): a page just loaded goes on compiling shaders and drawing for 2 to 20 s
+at up to 1.5 cores on this machine, and that start-up is not the cost of a connected view.
+
 Then one long run (:data:`ALT_CYCLES` cycles) with the page open switches the view's updates on
 and off every :data:`SEGMENT_S` of wall time and compares the real-time factor of each updated
 segment with its two neighbours': on a shared machine whose load drifts by tens of per cent
@@ -44,7 +48,9 @@ from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
 CYCLES = 4  # pack cycles per run (3.3 s simulated each)
 MODES = ("none", "closed", "browser")
-ALT_CYCLES = 12  # pack cycles of the alternating run
+# pack cycles of the alternating run: ≈ 33 s of wall time at a real-time factor of 4, about seven
+# updated segments between two held ones (12 cycles gave one or two)
+ALT_CYCLES = 40
 SEGMENT_S = 2.0  # s of wall time per segment of the alternating run
 SEGMENT_SKIP_S = 0.5  # s at the start of a segment left out (the browser settles 0.25 s)
 SETTLE_S = 2.0  # s of wall time between opening the page (or the last run) and the run

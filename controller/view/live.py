@@ -38,7 +38,8 @@ __all__ = ["DEFAULT_FPS", "MAX_RATE_HZ", "Q_DISPLAY_STEP", "ArmSnapshot", "LiveV
 MAX_RATE_HZ = 30.0
 # Frames per second of the page by default (snapshots sent, and the browser's own frame rate,
 # see controller.view.pacing): enough to follow a motion by eye; with software WebGL each frame
-# of the page costs ~150 ms of CPU, and the browser competes with the simulation for the cores
+# of the page costs ~45 ms of CPU (controller.view.client), and the browser competes with the
+# simulation for the cores
 DEFAULT_FPS = 10.0
 Q_DISPLAY_STEP = 1e-4  # rad: a smaller joint motion is not drawn (0.1 mm at 1 m)
 STILL_PERIOD_S = 1.0  # s: a snapshot this often while nothing visible changes (the panel's clock)

@@ -3,8 +3,9 @@
 viser's client renders on demand, but every scene update opens a 250 ms window of continuous
 frames, so a live arm (updates at several Hz) keeps the browser drawing as fast as it can. With
 a GPU that costs little; with software WebGL (SwiftShader: remote desktops, headless browsers,
-machines without a GPU driver) a frame of the page costs about 150 ms of CPU here, so the tab
-takes every core it can get — from the simulation too. The page therefore paces its own
+machines without a GPU driver) a frame of the page cost about 100 ms of CPU here with viser's
+defaults (about 45 ms with the page's own adaptations, see :mod:`controller.view.client`), so the
+tab takes every core it can get — from the simulation too. The page therefore paces its own
 animation frames: a small script, delivered in a hidden same-origin ``<iframe srcdoc>`` of a
 GUI HTML element (viser inserts HTML without running its scripts; an ``srcdoc`` frame runs its
 own and may reach its parent), replaces the page's ``requestAnimationFrame`` by one that runs
