@@ -38,7 +38,8 @@ __all__ = ["DEFAULT_FPS", "MAX_RATE_HZ", "Q_DISPLAY_STEP", "ArmSnapshot", "LiveV
 MAX_RATE_HZ = 30.0
 # Frames per second of the page by default (snapshots sent, and the browser's own frame rate,
 # see controller.view.pacing): enough to follow a motion by eye; with software WebGL each frame
-# of the page costs ~150 ms of CPU, and the browser competes with the simulation for the cores
+# of the page costs ~45 ms of CPU (controller.view.client), and the browser competes with the
+# simulation for the cores
 DEFAULT_FPS = 10.0
 Q_DISPLAY_STEP = 1e-4  # rad: a smaller joint motion is not drawn (0.1 mm at 1 m)
 STILL_PERIOD_S = 1.0  # s: a snapshot this often while nothing visible changes (the panel's clock)
@@ -46,6 +47,7 @@ SWITCH_INTERVAL_S = 0.001  # in the view process only (see open_server)
 START_TIMEOUT_S = 120.0  # the view process imports viser and Pinocchio: slow on a busy machine
 _PATH_SAMPLES = 120  # points per planned trajectory
 _LOG_BACKLOG = 64  # pendant console lines kept for the view process when it lags
+_SERVER_LOCK = threading.Lock()  # one viser server constructed at a time (see open_server)
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,8 +155,12 @@ def open_server(port: int, title: str):
     # only the view's own threads run here (the view process, or a replay): a short GIL switch
     # interval keeps the server's I/O thread responsive while the drawing thread works
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
+    from vrc.controller.view.client import our_client
+
     try:
-        server = viser.ViserServer(host="127.0.0.1", port=port, label=title, verbose=False)
+        # the page with our script first (software WebGL: no antialiasing, fewer pixels)
+        with _SERVER_LOCK, our_client():
+            server = viser.ViserServer(host="127.0.0.1", port=port, label=title, verbose=False)
     except OSError as exc:
         raise UsageError(f"--view: cannot serve on 127.0.0.1:{port}: {exc}") from None
     server.gui.configure_theme(control_width="large")
