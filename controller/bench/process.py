@@ -8,7 +8,10 @@ subprocess, wall time of the whole process (imports, start-up, run, summary).
   s per process wall s; and the same loop for 30 simulated s (``< 30000``), where the process
   floor (about 0.7 s of imports) no longer decides the figure;
 * the first `vrc run pack --cycles 1` after a fresh install: numba's cache pointed at an empty
-  folder (``NUMBA_CACHE_DIR``), so the hot path is compiled in that process;
+  folder (``NUMBA_CACHE_DIR``), as a user's first run finds it (the tiered start of
+  controller/kernel_tier.py: drives and law in Python while a background process compiles; that
+  compiler is stopped after the row), and beside it the same run compiling first
+  (``VRC_KERNELS=compiled``), what the compile itself costs; every other row runs compiled;
 * beside them: the polling program's in-process figure (simulated s per the summary's
   ``wall_s``, the time inside the control unit's run), the start-up of a run (process wall
   minus ``wall_s``: imports, parsing, building the robot and the servo) and the process floor
@@ -56,8 +59,21 @@ def _programs() -> Path:
 def _user_env(**extra: str) -> dict:
     """The environment of a user's shell: bytecode caching on (see the module docstring)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["VRC_KERNELS"] = "compiled"  # the compiled runs (the first-run rows set their own)
     env.update(extra)
     return env
+
+
+def _stop_background_compilers(cache: Path) -> None:
+    """End the compilers a tiered first run left running in ``cache`` (controller/kernel_tier:
+    their pid is in the lock): the rows after it are not to share the cores with them."""
+    import signal
+
+    for lock in cache.rglob("vrc-compiling-*.lock"):
+        try:
+            os.killpg(int(lock.read_text().split()[0]), signal.SIGTERM)
+        except (OSError, ValueError, IndexError):
+            continue
 
 
 def _python(code: str) -> float:
@@ -157,10 +173,18 @@ def run(quick: bool = False) -> BenchReport:
                            ("+ numba, canopen, python-can", FLOOR_FULL)):
             rows.append(BenchRow(f"process floor: {what}", _timed(lambda c=code: _python(c),
                                                                     repeats + 2), "s"))
-        env = _user_env(NUMBA_CACHE_DIR=str(Path(tmp) / "numba-cache"))
+        # As a user's first run finds it (VRC_KERNELS unset: the tiered start, drives in Python
+        # while a background process compiles), then compiling first in the run itself.
+        cache = Path(tmp) / "numba-cache"
+        env = {**_user_env(NUMBA_CACHE_DIR=str(cache)), "VRC_KERNELS": "auto"}
         first = _vrc("run", pack, "--cycles", "1", "--json", env=env)[0]
+        _stop_background_compilers(cache)
         rows.append(BenchRow("first pack --cycles 1 (empty numba cache), process", first, "s",
                              10.0))
+        cold = Path(tmp) / "numba-cache-cold"
+        env = {**_user_env(NUMBA_CACHE_DIR=str(cold)), "VRC_KERNELS": "compiled"}
+        rows.append(BenchRow("same, compiling first (VRC_KERNELS=compiled), process",
+                             _vrc("run", pack, "--cycles", "1", "--json", env=env)[0], "s"))
     notes = ("`vrc` run as a subprocess; wall of the whole process (imports, start-up, run); "
              "x = simulated s / process wall s; in-process = simulated s / the run's own wall; "
              "bytecode caching on, one warm-up run; medians")
