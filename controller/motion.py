@@ -37,7 +37,8 @@ import numpy as np
 from vrc.controller.servo.knots import KNOT_PERIOD_S, Knots
 from vrc.controller.timescale import PathClock, PathTime
 
-__all__ = ["Entry", "EntryState", "MotionQueue", "Reference", "TermType", "Termination"]
+__all__ = ["Entry", "EntryState", "MotionQueue", "QueueBlock", "Reference", "TermType",
+           "Termination"]
 
 
 class TermType(Enum):
@@ -177,6 +178,27 @@ class _Block:
         self.steps, self.q, self.qd, self.qdd, self.pose = steps, q, qd, qdd, pose
         self.knots = knots
         self.next = 0
+
+
+@dataclass(frozen=True, eq=False)
+class QueueBlock:
+    """The references of ``count`` coming cycles of ``dt`` s (:meth:`MotionQueue.plan_block`):
+    ``q``/``qd``/``qdd`` (count, 1 + len(leads), n) rad, rad/s, rad/s² — index 0 the reference
+    now (exactly the plan), then the set-point at each lead — path-time scaled, row ``j`` the
+    floats :meth:`MotionQueue.reference` gives at the ``j``-th cycle; ``pose`` (count, 4, 4) the
+    plan's Cartesian pose now (None for joint-space plans). While the queue is idle (``chain``
+    None) the arrays are None: every cycle's reference is the hold position ``hold_q`` at rest,
+    now and at each lead."""
+
+    count: int
+    dt: float
+    leads: tuple
+    chain: object
+    block: object
+    q: np.ndarray | None
+    qd: np.ndarray | None
+    qdd: np.ndarray | None
+    pose: np.ndarray | None
 
 
 #: knots sampled per block (one vectorized ``sample_many`` per 0.64 s of path time)
@@ -382,14 +404,91 @@ class MotionQueue:
             self._drop_cancelled()
         return refs[0], refs[1:]
 
+    def plan_block(self, dt: float, count: int, leads: tuple[float, ...] = ()
+                   ) -> QueueBlock | None:
+        """The references :meth:`reference` would give at the coming ``count`` cycles of
+        ``dt`` s (at most), computed at once and without changing the queue (the caller runs
+        them, then :meth:`commit_block` the ones it ran).
+
+        Only a stretch whose references do not depend on the measured joints and in which no
+        motion changes state: the queue idle (or locked before its motion), or the running
+        chain's path clock stepping on short of the next path time at which a motion starts,
+        blends into the next or reaches its end (settling judges measured positions), with no
+        CANCEL pending. Returns None when the very next cycle is not such a cycle."""
+        leads = tuple(leads)
+        if count < 1:
+            return None
+        if not self._chains or (self.locked and self._chains[0].entries[0].state is
+                                EntryState.PENDING):
+            return QueueBlock(count, dt, leads, None, None, None, None, None, None)
+        chain = self._chains[0]
+        entries = chain.entries
+        if entries[0].state is EntryState.PENDING or self._cancel_pending is not None:
+            return None  # a motion starting (the clock restarts), or a stop to drop
+        # the first path time at which _update_states would change a motion's state
+        last = len(entries) - 1
+        marks = []
+        for k, e in enumerate(entries):
+            if e.state is EntryState.PENDING:
+                marks.append(e.t_start)
+            elif e.state is EntryState.RUNNING:
+                marks.append(e.t_end if k < last else chain.trajectory.duration - 1e-12)
+            elif e.state is EntryState.SETTLING:
+                return None  # judged on the measured joints every cycle
+        mark = min(marks, default=math.inf)
+        clock = copy.copy(self.clock)
+        steps = []
+        for _ in range(count):
+            pt = clock.advance(dt)
+            if pt.tau >= mark:
+                break
+            steps.append(pt)
+        if not steps:
+            return None
+        blk = self._block_of(chain, steps, dt, leads)
+        size = len(steps)
+        q, qd, qdd = blk.q, blk.qd, blk.qdd
+        scaled = [j for j, p in enumerate(steps) if not (p.rate == 1.0 and p.rate_dot == 0.0)]
+        if scaled:  # path-time scaling, row by row as reference() scales one cycle
+            qd, qdd = qd.copy(), qdd.copy()
+            for j in scaled:
+                p = steps[j]
+                qd[j] = p.rate * blk.qd[j]
+                qdd[j] = p.rate**2 * blk.qdd[j] + p.rate_dot * blk.qd[j]
+        return QueueBlock(size, dt, leads, chain, blk, q, qd, qdd, blk.pose)
+
+    def commit_block(self, block: QueueBlock, count: int, now: float) -> None:
+        """The queue as ``count`` :meth:`reference` calls would have left it: the first
+        ``count`` cycles of ``block`` (from :meth:`plan_block`, nothing changed since) ran,
+        the last at virtual time ``now`` (s)."""
+        if count < 1:
+            return
+        self.now = now
+        chain, blk = block.chain, block.block
+        if chain is None:
+            return  # idle: the hold reference, nothing moves
+        pt = blk.steps[count - 1]
+        clock = self.clock
+        clock.tau, clock.rate, clock.rate_dot = pt.tau, pt.rate, pt.rate_dot
+        chain.block = blk
+        blk.next = count  # the next cycle predicts anew (a longer block: this one was used)
+        (chain.knot_grid, chain.knots), chain.knots_of = blk.knots[count - 1], chain.trajectory
+        self._commanded_pose = blk.pose[count - 1] if blk.pose is not None else None
+        self._commanded_q = blk.q[count - 1, 0]
+
     def _predict(self, chain: _Chain, pt: PathTime, dt: float, leads: tuple) -> _Block:
         """The block of the coming ``chain.block_size`` cycles from this cycle's clock step
         ``pt``: the clock's next steps from a copy of it, the exact plan at each τ and the
         lead set-points at τ + r·lead (interpolated between the knots, or exact without
         knots), with the same arithmetic as one cycle at a time."""
-        traj = chain.trajectory
         clock = copy.copy(self.clock)
         steps = [pt, *(clock.advance(dt) for _ in range(chain.block_size - 1))]
+        return self._block_of(chain, steps, dt, leads)
+
+    def _block_of(self, chain: _Chain, steps: list, dt: float, leads: tuple) -> _Block:
+        """The block of the cycles whose path-clock steps are ``steps`` (see :meth:`_predict`),
+        the knots chosen from the chain's, as cycle-by-cycle sampling would choose them."""
+        traj = chain.trajectory
         size, width = len(steps), len(leads) + 1
         # the times of each cycle: τ, then τ + r·lead (Python floats, as a cycle computes them)
         times = [[p.tau, *(p.tau + p.rate * lead for lead in leads)] for p in steps]

@@ -210,6 +210,11 @@ class _Stats:
         self.peak_tau = np.zeros(self.n)
 
 
+#: s of bus cycles a block runs at most (the progress shown and the run's limits are checked
+#: between blocks)
+BLOCK_S = 0.5
+
+
 class ControlUnit:
     """One arm, its programs, drives and plant.
 
@@ -301,6 +306,13 @@ class ControlUnit:
         #: --fidelity ideal: jump over the cycles at which nothing can happen (a live view,
         #: which shows every cycle, turns it off)
         self.skip_quiet_cycles = options.fidelity == "ideal"
+        #: full fidelity: the most bus cycles run as one block (:meth:`_run_block`) where
+        #: nothing can happen but the motion running on (1: cycle by cycle). Whoever reads the
+        #: unit's state between cycles keeps it short (the live view: one interpolation tick)
+        self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
+        if self.cell_monitor is not None and self.cell_monitor.contact is not None:
+            # the contact force each cycle records is the plant's of that very cycle
+            self.max_block_cycles = 1
 
     # -- building -------------------------------------------------------------------------------
     def _make_servo(self):
@@ -568,6 +580,10 @@ class ControlUnit:
         self.tau = np.array(self.servo.system.tau_joint)
         self.time = self._servo_time()
         self._record(t, ref)
+        self._check_stopped()
+
+    def _check_stopped(self) -> None:
+        """Supervision: the master stopped the drives (a fault) → the unit's error state."""
         stopped = self.servo.master.state in (MasterState.STOPPING, MasterState.STOPPED)
         if stopped and not self.fault:
             self.fault = self.servo.master.fault_report() or "drives stopped"
@@ -602,28 +618,35 @@ class ControlUnit:
         stats = self.stats
         np.maximum(stats.max_err, np.abs(ref.q - self.q), out=stats.max_err)
         np.maximum(stats.peak_tau, np.abs(self.tau), out=stats.peak_tau)
-        commanded = self.queue.current_trajectory_pose()
+        self._measure(t, ref.q, self.q, self.qd, self.tau, self.queue.current_trajectory_pose())
+
+    def _measure(self, t: float, ref_q: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                 tau: np.ndarray, commanded: np.ndarray | None) -> None:
+        """The path error of the cycle at ``t`` (s), its trace row and the work cell's sample:
+        reference ``ref_q``, measured ``q``, ``qd``, joint torque ``tau`` (n,), the plan's
+        commanded TCP pose (4, 4) (None while no motion runs)."""
         tcp = None
         if commanded is not None:
-            tcp = self.robot.fk(self.q)
+            tcp = self.robot.fk(q)
             d = commanded[:3, 3] - tcp[:3, 3]
             # |d| as np.linalg.norm computes it (sqrt of d·d), without its dispatch
+            stats = self.stats
             stats.max_path_err = max(stats.max_path_err, math.sqrt(float(d.dot(d))))
         if self._trace is not None:
             if tcp is None:
-                tcp = self.robot.fk(self.q)
+                tcp = self.robot.fk(q)
             changes = self.io.changes_since(self._io_mark)
             self._io_mark = len(self.io.changes)
             a, e, r = matrix_to_zyz(tcp[:3, :3])
             tcp6 = np.array([tcp[0, 3], tcp[1, 3], tcp[2, 3], a, e, r])
-            extra = self.cell_monitor.sample(self.q) if self.cell_monitor else ()
+            extra = self.cell_monitor.sample(q) if self.cell_monitor else ()
             from vrc.controller.trace import TraceRow
 
-            self._trace.write(TraceRow(t, ref.q, self.q, self.qd, self.tau, tcp6,
+            self._trace.write(TraceRow(t, ref_q, q, qd, tau, tcp6,
                                        _current_line(self.runtime), ";".join(map(str, changes)),
                                        extra))
         elif self.cell_monitor is not None:
-            self.cell_monitor.sample(self.q)
+            self.cell_monitor.sample(q)
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunSummary:
         """Run the loaded program to its end (or --cycles / --until); return the summary."""
@@ -654,8 +677,11 @@ class ControlUnit:
                     # (frozen as it is: a collection first would cost a full pass itself)
                     gc.freeze()
                 skip = (self.skip_quiet_cycles and opts.trace is None and not opts.realtime)
+                blocks = (self.max_block_cycles > 1 and not opts.realtime
+                          and hasattr(self.servo, "run_block"))
                 while True:
-                    self.step_cycle()
+                    if not (blocks and not self._pacer.started and self._advance_block()):
+                        self.step_cycle()
                     if progress is not None:
                         progress(self.time)
                     if self._pacer.started:
@@ -702,17 +728,26 @@ class ControlUnit:
             message = "; ".join(m for m in (message, report()) if m)
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
-    def _quiet_horizon(self) -> float:
+    def _quiet_horizon(self, injections: bool = False) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
-        running on (a program wakes, an input or a hand changes, a run limit), or -inf."""
+        running on (a program wakes, an input or a hand changes, a run limit), or -inf.
+        ``injections``: a fault still to inject is one more such time (else: -inf while any
+        is left)."""
         rt, opts = self.runtime, self.options
-        if (self.state is not UnitState.RUNNING or rt is None or self._injections
+        if (self.state is not UnitState.RUNNING or rt is None
+                or (self._injections and not injections)
                 or self.fault or (self.devices is not None and self.devices.has_sockets)):
             return -math.inf
+        if rt.sysvars.get("$ARM_OVR", self._arm_ovr) != self._arm_ovr:
+            return -math.inf  # the next tick applies a new override
+        if rt.idle and self.queue.idle:
+            return -math.inf  # the next tick ends the run
         wake = rt.quiet_until()
         if wake is None:
             return -math.inf
         limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
+        if self._injections:
+            limits.append(self._injections[0].at)
         if opts.until is not None:
             limits.append(opts.until)
         due = self.io_engine.next_due
@@ -720,6 +755,83 @@ class ControlUnit:
             limits.append(due)
         limits.extend(h.done_at for h in self.arm.pending_actuations)
         return min(limits)
+
+    def _advance_block(self) -> bool:
+        """Full fidelity: run the coming bus cycles as one block in one servo call
+        (``ServoSim.run_block``) when nothing can happen in them but the motion running on;
+        False (nothing run) when the next cycle is not such a cycle.
+
+        The block ends a whole cycle before the quiet horizon (:meth:`_quiet_horizon`: a
+        program waking, an input or hand change, an injection, a run limit), and the motion
+        queue cuts it before a motion starts, blends or ends (:meth:`MotionQueue.plan_block`);
+        within it the programs only wait, so the interpolation ticks that fall in it have
+        nothing to do but their clocks. Everything the cycles record (the statistics, the path
+        error against the exact plan, the trace rows) is recorded per cycle from the block's
+        rows, as :meth:`step_cycle` records it; a fault ends the block at its cycle."""
+        tick = self.cycle_s
+        horizon = self._quiet_horizon(injections=True)
+        t = self.time
+        if not horizon > t + 3.0 * tick:
+            return False
+        cycles = min(int((horizon - t) / tick) - 1, self.max_block_cycles)
+        if cycles < 2:
+            return False
+        servo, queue = self.servo, self.queue
+        plan = queue.plan_block(tick, cycles, (servo.command_lead, servo.position_lead))
+        if plan is None or plan.count < 2:
+            return False
+        from vrc.controller.sim import JointBlock
+
+        k = plan.count
+        if plan.chain is None:  # the hold position at rest, now and ahead
+            now_q = np.broadcast_to(queue.hold_q, (k, self.robot.dof))
+            zero = np.zeros_like(now_q)
+            ref_cmd, ref_pos = JointBlock(now_q, zero, zero), now_q
+        else:
+            now_q = plan.q[:, 0]
+            ref_cmd = JointBlock(np.ascontiguousarray(plan.q[:, 1]),
+                                 np.ascontiguousarray(plan.qd[:, 1]),
+                                 np.ascontiguousarray(plan.qdd[:, 1]))
+            ref_pos = np.ascontiguousarray(plan.q[:, 2])
+        out = servo.run_block(ref_cmd, ref_pos)
+        done = out.cycles
+        base = self._time_base
+        starts = [t, *(base + x for x in out.time[:done - 1].tolist())]  # each cycle's time
+        queue.commit_block(plan, done, starts[-1])
+        self._quiet_ticks(starts)
+        q, qd, tau = out.q, out.qd, out.tau_joint
+        stats = self.stats
+        np.maximum(stats.max_err, np.abs(now_q[:done] - q).max(axis=0), out=stats.max_err)
+        np.maximum(stats.peak_tau, np.abs(tau).max(axis=0), out=stats.peak_tau)
+        fk = self.robot.fk
+        for j in range(done):
+            commanded = None
+            if plan.chain is not None:
+                commanded = plan.pose[j] if plan.pose is not None else fk(now_q[j])
+            self._measure(starts[j], now_q[j], q[j], qd[j], tau[j], commanded)
+        self.q_ref = now_q[done - 1]
+        self.q, self.qd, self.tau = q[done - 1].copy(), qd[done - 1].copy(), tau[done - 1].copy()
+        self.time = self._servo_time()
+        self._check_stopped()
+        return True
+
+    def _quiet_ticks(self, starts: list[float]) -> None:
+        """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
+        I/O, the hands and the programs have nothing to do at them (the block ends before
+        anything can happen), so only the tick clock and the clocks they read move on."""
+        last = None
+        for t in starts:  # the same float sums as cycle by cycle (they decide the ticks)
+            if t + 1e-12 >= self._next_tick:
+                self._next_tick += self._tick_s
+                last = t
+        if last is None:
+            return
+        self.io.now = last
+        self.arm.tick(last)  # no hand is due before the horizon: its clock only
+        rt = self.runtime
+        rt.now = last
+        if not self.queue.idle:
+            self._progress_at = last
 
     def _skip_quiet_cycles(self) -> None:
         """--fidelity ideal: run the cycles before the next instant something can happen as
