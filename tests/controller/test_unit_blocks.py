@@ -1,0 +1,198 @@
+"""Blocks of quiet bus cycles (issue 12): at full fidelity the control unit runs the cycles in
+which nothing can happen but the motion running on as one ``ServoSim.run_block`` call. The
+oracle is the same unit cycle by cycle (``max_block_cycles = 1``): the same summary, the same
+trace (every cycle's row, byte for byte), the same motion start and end times — with the arm
+driven from outside (HOLD, START, override, CANCEL between cycles), through I/O waits, hands,
+fly-by, DELAY and PULSE, and injected faults (a block ends at the fault's cycle).
+
+While ``run_block`` is the cycle loop (controller/sim.py) the floats are the same; a compiled
+block path is held to the same runs by the servo's own equivalence tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from vrc.controller.motion import MotionQueue
+from vrc.controller.unit import ControlUnit, Injection, RunOptions
+
+PROGRAMS = Path(__file__).resolve().parents[2] / "programs"
+
+# DELAY, PULSE and a WAIT FOR on the output, fly-by (a chain of three), the override changed by
+# the program while a motion runs (ADVANCE: the path clock slews inside a block), a CANCEL
+# CURRENT of the running motion, a joint-space termination
+MIXED = """PROGRAM mixed
+VAR a, b, c : POSITION
+BEGIN
+  a := POS(550, -150, 400, 0, 180, 0, '')
+  b := POS(550, 150, 400, 0, 180, 0, '')
+  c := POS(450, 0, 550, 0, 180, 0, '')
+  MOVE TO a
+  DELAY 150
+  PULSE $DOUT[4] FOR 120
+  WAIT FOR $DOUT[4] = OFF
+  $LIN_SPD := 0.4
+  MOVEFLY LINEAR TO b ADVANCE
+  MOVEFLY JOINT TO c ADVANCE
+  MOVE LINEAR TO a
+  $LIN_SPD := 0.2
+  MOVE LINEAR TO b ADVANCE
+  DELAY 300
+  $ARM_OVR := 40
+  DELAY 400
+  $ARM_OVR := 100
+  DELAY 300
+  CANCEL CURRENT
+  DELAY 700
+  $TERM_TYPE := JNT_FINE
+  MOVE TO c
+END mixed
+"""
+
+
+def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None,
+         limit: int | None = None, **kw):
+    """The run of ``program`` (cycle by cycle unless ``blocks``): (summary without its wall
+    time, the motions' (state, start, end, arrival error), trace bytes, console, cycles run in
+    blocks, blocks ended early). ``script``: cycle number -> action on the unit between cycles;
+    ``limit``: the most cycles a block may run."""
+    var = program.with_suffix(".var")
+    io = program.with_suffix("").with_suffix(".io.toml")
+    trace = tmp_path / f"{program.stem}-{int(blocks)}.csv"
+    options = RunOptions(program=program, vars_file=var if var.is_file() else None,
+                         io_file=io if io.is_file() else None, trace=trace, **kw)
+    out = []
+    unit = ControlUnit(options, write=out.append)
+    if not blocks:
+        unit.max_block_cycles = 1
+    elif limit is not None:
+        unit.max_block_cycles = limit
+    default = unit.max_block_cycles
+    unit.load(program, options.vars_file)
+    run_block = unit.servo.run_block
+    counts = {"cycles": 0, "early": 0, "longest": 0}
+
+    def counting(ref_cmd, ref_pos):
+        block = run_block(ref_cmd, ref_pos)
+        counts["cycles"] += block.cycles
+        counts["early"] += block.cycles < len(ref_cmd)
+        counts["longest"] = max(counts["longest"], len(ref_cmd))
+        return block
+
+    unit.servo.run_block = counting
+    script = dict(script or {})
+    start = []
+
+    def progress(t: float) -> None:
+        """Between cycles: the scripted actions at their cycle; blocks end at the next one."""
+        if not start:
+            start.append(t - unit.cycle_s)
+        k = round((t - start[0]) / unit.cycle_s)
+        if k in script:
+            script.pop(k)(unit)
+        ahead = [c - k for c in script if c > k]
+        if blocks:
+            unit.max_block_cycles = min([default, *ahead])
+
+    summary = dataclasses.asdict(unit.run(progress))
+    summary.pop("wall_s")
+    moves = [(e.state, e.started_at, e.ended_at, e.arrival_error)
+             for e in unit.queue.entries()]
+    return summary, moves, trace.read_bytes(), "".join(out), counts
+
+
+def _assert_same_runs(program: Path, tmp_path: Path, **kw) -> dict:
+    a = _run(program, False, tmp_path, **kw)
+    b = _run(program, True, tmp_path, **kw)
+    assert a[0] == b[0]  # the summary
+    assert a[1] == b[1]  # each motion's state, start, end and arrival error
+    assert a[2] == b[2]  # the trace, every cycle's row
+    assert a[3] == b[3]  # the console
+    assert a[4]["cycles"] == 0
+    return {"summary": b[0], **b[4]}
+
+
+@pytest.mark.parametrize("control", ["decentralized", "computed-torque"])
+def test_pack_in_blocks_is_the_cycle_by_cycle_run(control, tmp_path):
+    """pack (WAIT FOR an input, hands with a payload, I/O rules): most cycles run in blocks."""
+    got = _assert_same_runs(PROGRAMS / "pack.pdl", tmp_path, control=control, cycles=1)
+    cycles = round(got["summary"]["simulated_s"] / (got["summary"]["bus_cycle_ms"] * 1e-3))
+    assert got["cycles"] > 0.8 * cycles
+
+
+@pytest.fixture
+def mixed(tmp_path):
+    path = tmp_path / "mixed.pdl"
+    path.write_text(MIXED)
+    return path
+
+
+def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, tmp_path):
+    got = _assert_same_runs(mixed, tmp_path)
+    assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
+
+
+#: from outside the program, between cycles: HOLD, START, a pendant override and back, CANCEL
+SCRIPT = {150: lambda u: u.hold(), 260: lambda u: u.resume(),
+          400: lambda u: u.set_override(55.0), 520: lambda u: u.set_override(100.0),
+          900: lambda u: u.queue.cancel(False)}
+
+
+def test_pendant_actions_between_blocks(mixed, tmp_path):
+    """The pendant acts between cycles: a block ends at each action's cycle (the live view's
+    limit of a few cycles per block too)."""
+    got = _assert_same_runs(mixed, tmp_path, script=SCRIPT, limit=3)
+    assert got["cycles"] > 0 and got["longest"] <= 3
+
+
+@pytest.mark.parametrize("inject", ["drive:3@1.3", "heartbeat:2@1.1", "tpdo:1@1.2",
+                                    "node:5@1.25", "estop:0@1.4"])
+def test_injected_faults_end_a_block_at_their_cycle(inject, tmp_path):
+    """The fault's stop and its recording (the controlled stop traced) as cycle by cycle."""
+    got = _assert_same_runs(PROGRAMS / "pack.pdl", tmp_path, until=2.5,
+                            inject=(Injection.parse(inject),))
+    assert got["summary"]["status"] == "FAULT"
+    if inject.startswith("heartbeat"):  # found by the master inside a block: it ends there
+        assert got["early"] >= 1
+
+
+def test_a_planned_block_changes_the_queue_only_when_committed():
+    """plan_block leaves the queue as it was; commit_block of the first cycles leaves it as
+    that many reference() calls do (a block ended early), the next cycle's reference the same."""
+    from vrc.controller.model import load_robot
+    from vrc.planner.blend import join
+    from vrc.planner.joint import plan_ptp
+
+    robot = load_robot("puma560")
+    q0 = robot.home.copy()
+    q1 = q0 + np.array([0.6, -0.3, 0.4, 0.2, 0.5, 0.3])
+    seg = plan_ptp(robot, q0, q1)
+    queues = [MotionQueue(robot, lambda s, f: join(robot, s, f), q0) for _ in range(2)]
+    leads = (0.006, 0.008)
+    for queue in queues:
+        queue.submit(seg, None, _term())
+        for k in range(5):  # the motion started, its clock running
+            queue.reference(0.004, 0.004 * k, q0, leads)
+    a, b = queues
+    plan = a.plan_block(0.004, 50, leads)
+    assert plan is not None and plan.count == 50
+    assert (a.clock.tau, a.now) == (b.clock.tau, b.now)
+    rows = [b.reference(0.004, 0.004 * k, q0, leads) for k in range(5, 25)]
+    for j, (now, (cmd, pos)) in enumerate(rows):
+        assert np.array_equal(plan.q[j, 0], now.q)
+        assert np.array_equal(plan.q[j, 1], cmd.q) and np.array_equal(plan.qd[j, 1], cmd.qd)
+        assert np.array_equal(plan.qdd[j, 1], cmd.qdd) and np.array_equal(plan.q[j, 2], pos.q)
+    a.commit_block(plan, 20, 0.004 * 24)
+    assert (a.clock.tau, a.clock.rate, a.now) == (b.clock.tau, b.clock.rate, b.now)
+    nxt_a, nxt_b = (q.reference(0.004, 0.004 * 25, q0, leads) for q in (a, b))
+    assert np.array_equal(nxt_a[0].q, nxt_b[0].q)
+    assert np.array_equal(nxt_a[1][0].qdd, nxt_b[1][0].qdd)
+
+
+def _term():
+    from vrc.controller.motion import Termination
+
+    return Termination()
