@@ -144,6 +144,16 @@ class _KnotGrid:
         self._tlist = t.tolist()
         self._span = self.WINDOW_MIN
 
+    def whole(self) -> Knots:
+        """Knots at every time of this grid (sampled once): a window as wide as the grid, whose
+        polynomials are those of any window of it."""
+        whole = getattr(self, "_whole", None)
+        if whole is None:
+            smp = self.trajectory.sample_many(self.t)
+            whole = self._whole = Knots(self.t, np.asarray(smp.q, float),
+                                        np.asarray(smp.qd, float), np.asarray(smp.qdd, float))
+        return whole
+
     def window(self, lo: float, hi: float, previous: Knots | None) -> Knots:
         """Knots of this grid from the last knot at or before ``lo`` to past the first one
         after ``hi`` (s): ``WINDOW_MIN`` knots further, twice as many as last time when the path
@@ -436,26 +446,67 @@ class MotionQueue:
             elif e.state is EntryState.SETTLING:
                 return None  # judged on the measured joints every cycle
         mark = min(marks, default=math.inf)
-        clock = copy.copy(self.clock)
-        steps = []
-        for _ in range(count):
-            pt = clock.advance(dt)
-            if pt.tau >= mark:
-                break
-            steps.append(pt)
-        if not steps:
+        taus, rates, dots = copy.copy(self.clock).advance_many(dt, count)
+        past = np.flatnonzero(taus >= mark)
+        size = int(past[0]) if len(past) else count
+        if size == 0:
             return None
-        blk = self._block_of(chain, steps, dt, leads)
-        size = len(steps)
-        q, qd, qdd = blk.q, blk.qd, blk.qdd
-        scaled = [j for j, p in enumerate(steps) if not (p.rate == 1.0 and p.rate_dot == 0.0)]
-        if scaled:  # path-time scaling, row by row as reference() scales one cycle
+        taus, rates, dots = taus[:size], rates[:size], dots[:size]
+        q, qd, qdd, pose, grids = self._rows(chain, taus, rates, leads)
+        plain = (rates == 1.0) & (dots == 0.0)
+        if not plain.all():  # path-time scaling, each row as reference() scales its cycle
+            at = np.flatnonzero(~plain)
+            r = rates[at][:, None, None]
+            r2 = np.array([x**2 for x in rates[at].tolist()])[:, None, None]
+            qd_at = qd[at]
             qd, qdd = qd.copy(), qdd.copy()
-            for j in scaled:
-                p = steps[j]
-                qd[j] = p.rate * blk.qd[j]
-                qdd[j] = p.rate**2 * blk.qdd[j] + p.rate_dot * blk.qd[j]
-        return QueueBlock(size, dt, leads, chain, blk, q, qd, qdd, blk.pose)
+            qd[at] = r * qd_at
+            qdd[at] = r2 * qdd[at] + dots[at][:, None, None] * qd_at
+        return QueueBlock(size, dt, leads, chain, (taus, rates, dots, grids), q, qd, qdd, pose)
+
+    def _rows(self, chain: _Chain, taus: np.ndarray, rates: np.ndarray, leads: tuple) -> tuple:
+        """The un-scaled references of the cycles at path times ``taus`` and rates ``rates``
+        (k,): q, q̇, q̈ (k, 1 + leads, n) — the exact plan at τ, then the set-points at
+        τ + r·lead between the knots (or exact without knots) — the plan's pose (k, 4, 4) or
+        None, and the knot grids in use: [(first cycle, grid, knots)]. The grids follow
+        :meth:`_knots`'s rule cycle by cycle (a new grid at the first cycle whose set-points
+        leave the grid in use); the knots of a grid give the same floats whatever window of
+        it a cycle would have used, so each run of cycles on one grid is evaluated at once."""
+        traj = chain.trajectory
+        size, width = len(taus), len(leads) + 1
+        if not (self.knot_period_s and leads):
+            times = np.concatenate([taus[:, None], taus[:, None] + rates[:, None]
+                                    * np.array(leads)[None, :]], axis=1)
+            flat = traj.sample_many(times.reshape(-1))
+            n = flat.q.shape[1]
+            q, qd, qdd = (a.reshape(size, width, n) for a in (flat.q, flat.qd, flat.qdd))
+            pose = None if flat.pose is None else flat.pose.reshape(size, width, 4, 4)[:, 0]
+            return q, qd, qdd, pose, []
+        exact = traj.sample_many(taus)
+        n = exact.q.shape[1]
+        q = np.empty((size, width, n))
+        qd, qdd = np.empty_like(q), np.empty_like(q)
+        q[:, 0], qd[:, 0], qdd[:, 0] = exact.q, exact.qd, exact.qdd
+        lead_t = taus[:, None] + rates[:, None] * np.array(leads)[None, :]  # τ + r·lead
+        lo, hi = lead_t.min(axis=1), lead_t.max(axis=1)
+        grid = chain.knot_grid if chain.knots_of is traj else None
+        grids = []
+        k = 0
+        while k < size:
+            if grid is None or lo[k] < grid.t[0] or hi[k] > grid.t[-1]:
+                grid = self._grid(chain, float(lo[k]), float(hi[k]))
+            leave = (lo[k + 1:] < grid.t[0]) | (hi[k + 1:] > grid.t[-1])
+            end = k + 1 + (int(np.argmax(leave)) if leave.any() else len(leave))
+            knots = grid.whole()
+            ts = lead_t[k:end].reshape(-1)
+            kq, kqd, kqdd = (_evaluate_few(knots, ts) if width <= 5 else
+                             _evaluate(knots, ts.tolist(), width - 1))
+            rows = (end - k, width - 1, n)
+            q[k:end, 1:], qd[k:end, 1:] = kq.reshape(rows), kqd.reshape(rows)
+            qdd[k:end, 1:] = kqdd.reshape(rows)
+            grids.append((k, grid, knots))
+            k = end
+        return q, qd, qdd, exact.pose, grids
 
     def commit_block(self, block: QueueBlock, count: int, now: float) -> None:
         """The queue as ``count`` :meth:`reference` calls would have left it: the first
@@ -467,14 +518,16 @@ class MotionQueue:
         chain, blk = block.chain, block.block
         if chain is None:
             return  # idle: the hold reference, nothing moves
-        pt = blk.steps[count - 1]
+        taus, rates, dots, grids = blk
         clock = self.clock
-        clock.tau, clock.rate, clock.rate_dot = pt.tau, pt.rate, pt.rate_dot
-        chain.block = blk
-        blk.next = count  # the next cycle predicts anew (a longer block: this one was used)
-        (chain.knot_grid, chain.knots), chain.knots_of = blk.knots[count - 1], chain.trajectory
-        self._commanded_pose = blk.pose[count - 1] if blk.pose is not None else None
-        self._commanded_q = blk.q[count - 1, 0]
+        j = count - 1
+        clock.tau, clock.rate, clock.rate_dot = float(taus[j]), float(rates[j]), float(dots[j])
+        chain.block = None  # the next cycle predicts anew
+        if grids:
+            _first, grid, knots = next(g for g in reversed(grids) if g[0] <= j)
+            chain.knot_grid, chain.knots, chain.knots_of = grid, knots, chain.trajectory
+        self._commanded_pose = block.pose[j] if block.pose is not None else None
+        self._commanded_q = block.q[j, 0]
 
     def _predict(self, chain: _Chain, pt: PathTime, dt: float, leads: tuple) -> _Block:
         """The block of the coming ``chain.block_size`` cycles from this cycle's clock step
@@ -536,11 +589,7 @@ class MotionQueue:
         grid, knots = current
         lo, hi = min(taus), max(taus)
         if grid is None or lo < grid.t[0] or hi > grid.t[-1]:
-            period = self.knot_period_s
-            start = math.floor(max(float(lo), 0.0) / period) * period
-            end = max(start + KNOT_BLOCK * period, float(hi))
-            breaks = [e.t_start for e in chain.entries] + [e.t_end for e in chain.entries]
-            grid = _KnotGrid(chain.trajectory, end, period, start, np.array(breaks))
+            grid = self._grid(chain, lo, hi)
             return grid, grid.window(lo, hi, None)
         # inside the grid: the window in use serves when it holds the times strictly inside
         # (the knot polynomial they fall in is the grid's), or it ends where the grid ends
@@ -548,6 +597,15 @@ class MotionQueue:
                 hi < knots.t[-1] or knots.t[-1] == grid.t[-1]):
             return current
         return grid, grid.window(lo, hi, knots)
+
+    def _grid(self, chain: _Chain, lo: float, hi: float) -> _KnotGrid:
+        """The knot grid of ``KNOT_BLOCK`` periods from the period path time ``lo`` (s) is in,
+        at least to ``hi``, the motions' joins as knots too."""
+        period = self.knot_period_s
+        start = math.floor(max(float(lo), 0.0) / period) * period
+        end = max(start + KNOT_BLOCK * period, float(hi))
+        breaks = [e.t_start for e in chain.entries] + [e.t_end for e in chain.entries]
+        return _KnotGrid(chain.trajectory, end, period, start, np.array(breaks))
 
     def _update_states(self, chain: _Chain, tau: float, now: float, measured_q: np.ndarray) -> None:
         duration = chain.trajectory.duration
@@ -635,6 +693,36 @@ def _evaluate(knots: Knots, ts: list, per_cycle: int) -> tuple[np.ndarray, ...]:
     :meth:`Knots.evaluate` gives one cycle: its few-point evaluation (a bus cycle's two or
     three set-points) for all of them at once — each time's row is the same floats."""
     if per_cycle <= 4:
-        return knots._evaluate_few(ts)
+        return _evaluate_few(knots, ts)
     rows = [knots.evaluate(np.array(ts[i:i + per_cycle])) for i in range(0, len(ts), per_cycle)]
     return tuple(np.concatenate([r[d] for r in rows]) for d in range(3))
+
+
+def _evaluate_few(knots: Knots, ts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, q̇, q̈ (k, n) at ``ts`` (k floats, s): :meth:`Knots._evaluate_few` (a bus cycle's
+    set-points: the same floats as the servo side's per-cycle evaluation), its scalar set-up
+    element-wise over all the times at once — the same operations in the same order, so each
+    row is the same floats, however many cycles a block evaluates."""
+    if len(ts) <= 4:
+        return knots._evaluate_few(list(ts))
+    tk = knots.t
+    t = np.asarray(ts, dtype=float)
+    # bisect_right(tk, t) - 1 within [0, m - 2]
+    j = np.minimum(np.maximum(np.searchsorted(tk, t, side="right") - 1, 0), len(tk) - 2)
+    h = tk[j + 1] - tk[j]
+    s = np.minimum(np.maximum((t - tk[j]) / h, 0.0), 1.0)
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    g, g2 = 1.0 / h, 1.0 / (h * h)
+    rows = np.zeros((len(t), 3, 6))
+    rows[:, 0, 0] = 1.0
+    rows[:, 0, 1], rows[:, 0, 2], rows[:, 0, 3] = s, s2, s3
+    rows[:, 0, 4], rows[:, 0, 5] = s4, s4 * s
+    rows[:, 1, 1] = g
+    rows[:, 1, 2], rows[:, 1, 3] = 2.0 * s * g, 3.0 * s2 * g
+    rows[:, 1, 4], rows[:, 1, 5] = 4.0 * s3 * g, 5.0 * s4 * g
+    rows[:, 2, 2], rows[:, 2, 3] = 2.0 * g2, 6.0 * s * g2
+    rows[:, 2, 4], rows[:, 2, 5] = 12.0 * s2 * g2, 20.0 * s3 * g2
+    out = rows @ knots._coef[j]  # (k, 3, n)
+    return out[:, 0], out[:, 1], out[:, 2]

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 __all__ = ["PathClock", "PathTime"]
 
 
@@ -83,6 +85,28 @@ class PathClock:
         self.tau += 0.5 * (old_rate + self.rate) * dt  # trapezoid: exact for piecewise-linear r
         self.rate_dot = rate_dot
         return PathTime(self.tau, self.rate, rate_dot)
+
+    def advance_many(self, dt: float, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance by ``count`` steps of dt seconds; return (τ, r, ṙ) after each step, arrays
+        (count,): the floats :meth:`advance` gives step by step (once the rate is at its
+        target and no longer slews, each step adds the same 0.5·(r + r)·dt, summed in order
+        by one accumulate)."""
+        taus, rates, dots = [], [], []
+        while len(taus) < count:
+            pt = self.advance(dt)
+            taus.append(pt.tau)
+            rates.append(pt.rate)
+            dots.append(pt.rate_dot)
+            rest = count - len(taus)
+            if rest and pt.rate_dot == 0.0 and self.rate == self.target:
+                steady = np.full(rest + 1, 0.5 * (self.rate + self.rate) * dt)  # the trapezoid
+                steady[0] = self.tau
+                steady = np.add.accumulate(steady)  # (in order: the sums step by step make)
+                self.tau = float(steady[-1])
+                return (np.concatenate([taus, steady[1:]]),
+                        np.concatenate([rates, np.full(rest, self.rate)]),
+                        np.concatenate([dots, np.zeros(rest)]))
+        return np.array(taus), np.array(rates), np.array(dots)
 
     def reset(self, tau: float = 0.0) -> None:
         """Restart the path time (a new segment starts) keeping the current rate."""

@@ -350,6 +350,11 @@ class ControlUnit:
         return LiveServo(self.robot, self.law, plant=self.plant, interface=interface,
                          channel=channel)
 
+    @property
+    def cycles_per_tick(self) -> int:
+        """Bus cycles per interpolation tick (at least 1)."""
+        return max(1, round(self._tick_s / self.cycle_s))
+
     def _servo_time(self) -> float:
         """The unit's clock: the servo layer's (restarted with each new bus after drives off,
         a fault or an E-STOP reset) plus the time that had passed before it."""

@@ -218,6 +218,7 @@ def execute(args: argparse.Namespace) -> int:
             else None)
     if view is not None:
         unit.skip_quiet_cycles = False  # the view shows every cycle (ideal fidelity skips some)
+        unit.max_block_cycles = unit.cycles_per_tick  # and reads the unit between blocks
     progress = _Progress(args.until)
     try:
         summary = unit.run(progress)

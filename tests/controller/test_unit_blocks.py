@@ -196,3 +196,45 @@ def _term():
     from vrc.controller.motion import Termination
 
     return Termination()
+
+
+@pytest.mark.parametrize("setup", ["steady", "override", "hold", "slewing"])
+def test_many_clock_steps_at_once_are_the_clocks_own_steps(setup):
+    import copy
+
+    from vrc.controller.timescale import PathClock
+
+    clock = PathClock()
+    if setup == "override":
+        clock.set_override(0.4)
+    for _ in range(60):
+        clock.advance(0.004)
+    if setup == "hold":
+        clock.hold()
+    if setup == "slewing":
+        clock.set_override(0.123456789)
+    clock.tau = 1.2345678
+    twin = copy.copy(clock)
+    steps = [clock.advance(0.004) for _ in range(400)]
+    taus, rates, dots = twin.advance_many(0.004, 400)
+    assert taus.tolist() == [p.tau for p in steps]
+    assert rates.tolist() == [p.rate for p in steps]
+    assert dots.tolist() == [p.rate_dot for p in steps]
+    assert (twin.tau, twin.rate, twin.rate_dot) == (clock.tau, clock.rate, clock.rate_dot)
+
+
+def test_set_points_of_many_cycles_at_once_are_each_cycles_own():
+    """The knot evaluation of a block (vectorized) is the per-cycle one row for row."""
+    from vrc.controller.motion import _evaluate_few
+    from vrc.controller.servo.knots import Knots
+
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(0.004, 0.01, 12))
+    knots = Knots(t, rng.normal(size=(12, 6)), rng.normal(size=(12, 6)),
+                  rng.normal(size=(12, 6)))
+    ts = [*sorted(rng.uniform(t[0] - 0.01, t[-1] + 0.01, 301).tolist()), *t[[0, 3, -1]]]
+    block = _evaluate_few(knots, ts)
+    for i in range(0, len(ts), 2):  # a bus cycle's two set-points, as reference() asks
+        one = knots._evaluate_few(ts[i:i + 2])
+        for a, b in zip(block, one, strict=True):
+            assert np.array_equal(a[i:i + 2], b)
