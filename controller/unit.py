@@ -324,6 +324,9 @@ class ControlUnit:
             return IdealServo(self.robot, plant=self.plant,
                               cycle_s=1.0 / self.options.interpolation_hz)
         if self.options.bus == "lockstep":
+            from vrc.controller.numba_start import skip_blas_probe
+
+            skip_blas_probe()  # before the first compiled kernel loads (0.2 s of scipy less)
             from vrc.controller.sim import ServoSim  # here: the drive stack, for full fidelity
 
             world = self.cell_monitor.contact if self.cell_monitor else None
