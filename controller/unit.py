@@ -37,6 +37,7 @@ from vrc.controller.master import MasterState
 from vrc.controller.model import DEFAULT_ROBOT, load_robot
 from vrc.controller.model.euler import matrix_to_zyz
 from vrc.controller.motion import JOINT_TOLERANCE, EntryState, MotionQueue
+from vrc.controller.path_error import ToolPositions, block_max_error
 from vrc.controller.servo import ControlLaw, JointReference, ServoError
 from vrc.interpreter.ports import HandAction
 from vrc.interpreter.sysvars import (
@@ -310,6 +311,8 @@ class ControlUnit:
         #: nothing can happen but the motion running on (1: cycle by cycle). Whoever reads the
         #: unit's state between cycles keeps it short (the live view: one interpolation tick)
         self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
+        #: the tool positions of many cycles at once, to screen a block's path errors
+        self._tool_positions = ToolPositions.of(self.robot)
         if self.cell_monitor is not None and self.cell_monitor.contact is not None:
             # the contact force each cycle records is the plant's of that very cycle
             self.max_block_cycles = 1
@@ -812,11 +815,31 @@ class ControlUnit:
         np.maximum(stats.max_err, np.abs(now_q[:done] - q).max(axis=0), out=stats.max_err)
         np.maximum(stats.peak_tau, np.abs(tau).max(axis=0), out=stats.peak_tau)
         fk = self.robot.fk
-        for j in range(done):
-            commanded = None
-            if plan.chain is not None:
-                commanded = plan.pose[j] if plan.pose is not None else fk(now_q[j])
-            self._measure(starts[j], now_q[j], q[j], qd[j], tau[j], commanded)
+        screen = self._tool_positions if self._trace is None else None
+        if plan.chain is not None and screen is not None:
+            # the path error's largest without Pinocchio at every cycle (controller.path_error)
+            pose = plan.pose
+            cmd = pose[:done, :3, 3] if pose is not None else screen(now_q[:done])
+            d = cmd - screen(q)
+            distance = np.sqrt((d * d).sum(axis=1))
+
+            def exact(j: int) -> float:  # what _measure finds at cycle j
+                commanded = pose[j] if pose is not None else fk(now_q[j])
+                e = commanded[:3, 3] - fk(q[j])[:3, 3]
+                return math.sqrt(float(e.dot(e)))
+
+            stats.max_path_err, ok = block_max_error(stats.max_path_err, distance, exact)
+            if not ok:
+                self._tool_positions = None
+            if self.cell_monitor is not None:
+                for j in range(done):
+                    self.cell_monitor.sample(q[j])
+        elif plan.chain is not None or self._trace is not None or self.cell_monitor is not None:
+            for j in range(done):
+                commanded = None
+                if plan.chain is not None:
+                    commanded = plan.pose[j] if plan.pose is not None else fk(now_q[j])
+                self._measure(starts[j], now_q[j], q[j], qd[j], tau[j], commanded)
         self.q_ref = now_q[done - 1]
         self.q, self.qd, self.tau = q[done - 1].copy(), qd[done - 1].copy(), tau[done - 1].copy()
         self.time = self._servo_time()

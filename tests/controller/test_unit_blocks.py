@@ -54,14 +54,15 @@ END mixed
 
 
 def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None,
-         limit: int | None = None, **kw):
+         limit: int | None = None, trace: bool = True, **kw):
     """The run of ``program`` (cycle by cycle unless ``blocks``): (summary without its wall
     time, the motions' (state, start, end, arrival error), trace bytes, console, cycles run in
     blocks, blocks ended early). ``script``: cycle number -> action on the unit between cycles;
-    ``limit``: the most cycles a block may run."""
+    ``limit``: the most cycles a block may run; ``trace``: write the trace (without, a block's
+    path errors are screened: controller.path_error)."""
     var = program.with_suffix(".var")
     io = program.with_suffix("").with_suffix(".io.toml")
-    trace = tmp_path / f"{program.stem}-{int(blocks)}.csv"
+    trace = tmp_path / f"{program.stem}-{int(blocks)}.csv" if trace else None
     options = RunOptions(program=program, vars_file=var if var.is_file() else None,
                          io_file=io if io.is_file() else None, trace=trace, **kw)
     out = []
@@ -101,7 +102,7 @@ def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None
     summary.pop("wall_s")
     moves = [(e.state, e.started_at, e.ended_at, e.arrival_error)
              for e in unit.queue.entries()]
-    return summary, moves, trace.read_bytes(), "".join(out), counts
+    return (summary, moves, trace.read_bytes() if trace else b"", "".join(out), counts)
 
 
 def _assert_same_runs(program: Path, tmp_path: Path, **kw) -> dict:
@@ -115,10 +116,12 @@ def _assert_same_runs(program: Path, tmp_path: Path, **kw) -> dict:
     return {"summary": b[0], **b[4]}
 
 
-@pytest.mark.parametrize("control", ["decentralized", "computed-torque"])
-def test_pack_in_blocks_is_the_cycle_by_cycle_run(control, tmp_path):
+@pytest.mark.parametrize("control, trace", [("decentralized", True), ("decentralized", False),
+                                            ("computed-torque", False)])
+def test_pack_in_blocks_is_the_cycle_by_cycle_run(control, trace, tmp_path):
     """pack (WAIT FOR an input, hands with a payload, I/O rules): most cycles run in blocks."""
-    got = _assert_same_runs(PROGRAMS / "pack.pdl", tmp_path, control=control, cycles=1)
+    got = _assert_same_runs(PROGRAMS / "pack.pdl", tmp_path, control=control, cycles=1,
+                            trace=trace)
     cycles = round(got["summary"]["simulated_s"] / (got["summary"]["bus_cycle_ms"] * 1e-3))
     assert got["cycles"] > 0.8 * cycles
 
@@ -130,8 +133,9 @@ def mixed(tmp_path):
     return path
 
 
-def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, tmp_path):
-    got = _assert_same_runs(mixed, tmp_path)
+@pytest.mark.parametrize("trace", [True, False])
+def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, trace, tmp_path):
+    got = _assert_same_runs(mixed, tmp_path, trace=trace)
     assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
 
 
@@ -238,3 +242,39 @@ def test_set_points_of_many_cycles_at_once_are_each_cycles_own():
         one = knots._evaluate_few(ts[i:i + 2])
         for a, b in zip(block, one, strict=True):
             assert np.array_equal(a[i:i + 2], b)
+
+
+@pytest.mark.parametrize("robot", ["puma560", "planar2r"])
+def test_tool_positions_at_once_are_pinocchios(robot):
+    from vrc.controller.model import load_robot
+    from vrc.controller.path_error import ToolPositions
+
+    model = load_robot(robot)
+    q = np.random.default_rng(3).uniform(-2.0, 2.0, (200, model.dof))
+    many = ToolPositions.of(model)(q)
+    one = np.array([model.fk(x)[:3, 3] for x in q])
+    assert np.abs(many - one).max() < 1e-12
+
+
+def test_a_blocks_largest_path_error_measures_only_the_cycles_that_can_matter():
+    from vrc.controller.path_error import MARGIN_M, block_max_error
+
+    rng = np.random.default_rng(5)
+    exact = rng.uniform(0.0, 0.02, 300)
+    exact[[40, 41, 200]] = [0.03, 0.03 - 0.2 * MARGIN_M, 0.03 - 5 * MARGIN_M]
+    screen = exact + rng.uniform(-1e-15, 1e-15, 300)
+    asked = []
+
+    def measure(j):
+        asked.append(j)
+        return float(exact[j])
+
+    for largest in (0.0, 0.01, 0.05):
+        asked.clear()
+        best, ok = block_max_error(largest, screen, measure)
+        assert ok and best == max(largest, exact.max())
+        assert sorted(asked) == ([40, 41] if largest < 0.03 else [40])
+    # a screen that is off: every cycle measured, the figure still exact
+    asked.clear()
+    best, ok = block_max_error(0.0, screen + 1e-6, measure)
+    assert not ok and best == exact.max() and len(asked) == 300
