@@ -772,8 +772,9 @@ class ControlUnit:
         (``ServoSim.run_block``) when nothing can happen in them but the motion running on;
         False (nothing run) when the next cycle is not such a cycle.
 
-        The block ends a whole cycle before the quiet horizon (:meth:`_quiet_horizon`: a
-        program waking, an input or hand change, an injection, a run limit), and the motion
+        The block ends with the last cycle that starts before the quiet horizon
+        (:meth:`_quiet_horizon`: a program waking, an input or hand change, an injection, a
+        run limit), and the motion
         queue cuts it before a motion starts, blends or ends (:meth:`MotionQueue.plan_block`);
         within it the programs only wait, so the interpolation ticks that fall in it have
         nothing to do but their clocks. Everything the cycles record (the statistics, the path
@@ -782,9 +783,13 @@ class ControlUnit:
         tick = self.cycle_s
         horizon = self._quiet_horizon(injections=True)
         t = self.time
-        if not horizon > t + 3.0 * tick:
+        # the cycles that start before the horizon (by more than the float error of their
+        # start times): their ticks are quiet, and a limit checked after a cycle (--until,
+        # the blocked time) is reached at the block's last cycle at the earliest
+        span = horizon - t - 1e-6
+        if not span > tick:
             return False
-        cycles = min(int((horizon - t) / tick) - 1, self.max_block_cycles)
+        cycles = min(int(span / tick) + 1, self.max_block_cycles)
         if cycles < 2:
             return False
         servo, queue = self.servo, self.queue

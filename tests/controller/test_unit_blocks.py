@@ -133,9 +133,9 @@ def mixed(tmp_path):
     return path
 
 
-@pytest.mark.parametrize("trace", [True, False])
-def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, trace, tmp_path):
-    got = _assert_same_runs(mixed, tmp_path, trace=trace)
+def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, tmp_path):
+    """(Without a trace: the path errors screened; the pendant test below traces this run.)"""
+    got = _assert_same_runs(mixed, tmp_path, trace=False)
     assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
 
 
