@@ -576,12 +576,22 @@ class ControlUnit:
 
     def step_cycle(self) -> None:
         """Run one bus cycle (and the interpreter tick, when one is due)."""
+        self._begin_cycle()
+        self._run_cycle()
+
+    def _begin_cycle(self) -> None:
+        """What comes before a cycle's bus exchange: the faults to inject, the interpolation
+        tick when one is due."""
         t = self.time
         if self._injections:
             self._inject(t)
         if t + 1e-12 >= self._next_tick:
             self._next_tick += self._tick_s
             self._interpolation_tick(t)
+
+    def _run_cycle(self) -> None:
+        """The cycle's reference, bus exchange and recording (after :meth:`_begin_cycle`)."""
+        t = self.time
         servo = self.servo
         ref, (ref_cmd, ref_pos) = self.queue.reference(
             self.cycle_s, t, self.q, (servo.command_lead, servo.position_lead))
@@ -691,7 +701,11 @@ class ControlUnit:
                 blocks = (self.max_block_cycles > 1 and not opts.realtime
                           and hasattr(self.servo, "run_block"))
                 while True:
-                    if not (blocks and not self._pacer.started and self._advance_block()):
+                    if blocks and not self._pacer.started:
+                        self._begin_cycle()  # (a block may start at a tick's cycle)
+                        if not self._advance_block():
+                            self._run_cycle()
+                    else:
                         self.step_cycle()
                     if progress is not None:
                         progress(self.time)
@@ -739,23 +753,24 @@ class ControlUnit:
             message = "; ".join(m for m in (message, report()) if m)
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
-    def _quiet_horizon(self, injections: bool = False) -> float:
+    def _quiet_horizon(self, injections: bool = False, ticks: bool = False) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
         running on (a program wakes, an input or a hand changes, a run limit), or -inf.
         ``injections``: a fault still to inject is one more such time (else: -inf while any
-        is left)."""
+        is left). ``ticks``: what only an interpolation tick can act on (a program that runs,
+        a new override, the run's end) makes the next tick the horizon (else: -inf)."""
         rt, opts = self.runtime, self.options
         if (self.state is not UnitState.RUNNING or rt is None
                 or (self._injections and not injections)
                 or self.fault or (self.devices is not None and self.devices.has_sockets)):
             return -math.inf
-        if rt.sysvars.get("$ARM_OVR", self._arm_ovr) != self._arm_ovr:
-            return -math.inf  # the next tick applies a new override
-        if rt.idle and self.queue.idle:
-            return -math.inf  # the next tick ends the run
-        wake = rt.quiet_until()
-        if wake is None:
-            return -math.inf
+        busy = ((rt.sysvars.get("$ARM_OVR", self._arm_ovr) != self._arm_ovr)  # a new override
+                or (rt.idle and self.queue.idle))  # the next tick ends the run
+        wake = None if busy else rt.quiet_until()
+        if wake is None:  # the programs act at the next tick
+            if not ticks:
+                return -math.inf
+            wake = self._next_tick
         limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
         if self._injections:
             limits.append(self._injections[0].at)
@@ -770,7 +785,8 @@ class ControlUnit:
     def _advance_block(self) -> bool:
         """Full fidelity: run the coming bus cycles as one block in one servo call
         (``ServoSim.run_block``) when nothing can happen in them but the motion running on;
-        False (nothing run) when the next cycle is not such a cycle.
+        False (nothing run) when the next cycle is not such a cycle. The first cycle's
+        :meth:`_begin_cycle` has run (its tick, if one was due, is behind it).
 
         The block ends with the last cycle that starts before the quiet horizon
         (:meth:`_quiet_horizon`: a program waking, an input or hand change, an injection, a
@@ -781,7 +797,7 @@ class ControlUnit:
         error against the exact plan, the trace rows) is recorded per cycle from the block's
         rows, as :meth:`step_cycle` records it; a fault ends the block at its cycle."""
         tick = self.cycle_s
-        horizon = self._quiet_horizon(injections=True)
+        horizon = self._quiet_horizon(injections=True, ticks=True)
         t = self.time
         # the cycles that start before the horizon (by more than the float error of their
         # start times): their ticks are quiet, and a limit checked after a cycle (--until,

@@ -139,6 +139,29 @@ def test_program_waits_fly_by_override_and_cancel_in_blocks(mixed, tmp_path):
     assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
 
 
+# a program computing (a polling loop: it acts at every tick) while its motion runs
+BUSY = """PROGRAM busy
+VAR n : INTEGER
+BEGIN
+  n := 0
+  MOVE JOINT TO {10, 20, 30, 0, 40, 0} ADVANCE
+  $TIMER[1] := 0
+  WHILE $TIMER[1] < 600 DO
+    n := n + 1
+  ENDWHILE
+  WRITE LUN_CRT ('counted ', n > 0, NL)
+END busy
+"""
+
+
+def test_a_busy_program_runs_its_ticks_between_blocks(tmp_path):
+    """The blocks run from one tick's cycle to the next: the program computes at each."""
+    path = tmp_path / "busy.pdl"
+    path.write_text(BUSY)
+    got = _assert_same_runs(path, tmp_path, control="computed-torque")
+    assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
+
+
 #: from outside the program, between cycles: HOLD, START, a pendant override and back, CANCEL
 SCRIPT = {150: lambda u: u.hold(), 260: lambda u: u.resume(),
           400: lambda u: u.set_override(55.0), 520: lambda u: u.set_override(100.0),
