@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
 from pathlib import Path
@@ -167,6 +168,20 @@ class _Progress:
 
 
 def execute(args: argparse.Namespace) -> int:
+    # Start-up builds about a million objects that live for the whole run (modules, the robot
+    # model, the parser, numba's typing tables): no garbage collection scans them while they
+    # are built (0.1 s of CPU), and frozen once built, no later one does either.
+    gc.disable()
+    try:
+        unit, view, program, trace, scratch = _build(args)
+        gc.freeze()
+    finally:
+        gc.enable()
+    return _run(args, unit, view, program, trace, scratch)
+
+
+def _build(args: argparse.Namespace):
+    """The control unit of ``args``, its program loaded (and the live view, the trace path)."""
     from vrc.controller.unit import ControlUnit, RunOptions
 
     if args.bus != "lockstep":
@@ -219,6 +234,12 @@ def execute(args: argparse.Namespace) -> int:
     if view is not None:
         unit.skip_quiet_cycles = False  # the view shows every cycle (ideal fidelity skips some)
         unit.max_block_cycles = unit.cycles_per_tick  # and reads the unit between blocks
+    return unit, view, program, trace, scratch
+
+
+def _run(args: argparse.Namespace, unit, view, program: Path, trace: Path | None,
+         scratch: Path | None) -> int:
+    """Run the built unit; plot, print the summary; the exit code."""
     progress = _Progress(args.until)
     try:
         summary = unit.run(progress)
