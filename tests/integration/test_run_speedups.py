@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -228,3 +229,29 @@ def test_a_program_computing_or_delaying_longer_than_the_blocked_limit_is_not_bl
     assert delay.status == "ENDED" and delay.simulated_s == pytest.approx(11.0, abs=0.02)
     stuck = _poll(tmp_path, "  WAIT FOR $DIN[1]\n", blocked_after=2.0)
     assert stuck.status == "BLOCKED" and stuck.simulated_s == pytest.approx(2.0, abs=0.05)
+
+
+@pytest.mark.parametrize("name", ["pallet", "weld", "transfer", "sorter"])
+def test_shipped_programs_in_blocks_are_their_cycle_by_cycle_runs(name):
+    """Full fidelity: the quiet stretches run as blocks of cycles in one servo call (the unit's
+    default) give the summary, the motions' times and the console of the run cycle by cycle
+    (tests/controller/test_unit_blocks.py: the traces too, and the pendant, faults)."""
+    program = PROGRAMS / f"{name}.pdl"
+    runs = []
+    for blocks in (False, True):
+        io = program.with_suffix("").with_suffix(".io.toml")
+        cell = program.with_suffix("").with_suffix(".cell.toml")
+        options = RunOptions(program=program, vars_file=program.with_suffix(".var"),
+                             io_file=io if io.is_file() else None,
+                             cell=cell if cell.is_file() else None, until=3.0)
+        out = []
+        unit = ControlUnit(options, write=out.append)
+        if not blocks:
+            unit.max_block_cycles = 1
+        unit.load(program, options.vars_file)
+        summary = dataclasses.asdict(unit.run())
+        summary.pop("wall_s")
+        runs.append((summary, [(e.state, e.started_at, e.ended_at, e.arrival_error)
+                               for e in unit.queue.entries()], "".join(out)))
+    assert runs[0] == runs[1]
+    assert runs[1][0]["moves"] > 0
