@@ -21,7 +21,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["MARGIN_M", "ToolPositions", "block_max_error"]
+__all__ = ["MARGIN_M", "SCREEN_MIN", "ToolPositions", "block_max_error"]
+
+#: cycles from which screening a block pays (its numpy calls cost about as much as Pinocchio
+#: for a hundred cycles)
+SCREEN_MIN = 96
 
 #: m: a cycle whose screened distance is this much below the largest exact one cannot exceed
 #: it (the screen differs from Pinocchio by ~1e-15 m; checked at every block's top cycle)
@@ -58,17 +62,18 @@ class ToolPositions:
                    np.array(frame.placement.translation, dtype=float))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
-        """(k, 3) tool positions at joints ``q`` (k, n)."""
-        k = len(q)
-        r = np.broadcast_to(np.eye(3), (k, 3, 3))
-        p = np.zeros((k, 3))
-        for i in range(len(self.pos)):
-            p = p + r @ self.pos[i]
-            r = r @ self.rot[i]
-            c, s = np.cos(q[:, i])[:, None], np.sin(q[:, i])[:, None]
-            x, y = r[:, :, 0], r[:, :, 1]
-            r = np.stack([c * x + s * y, c * y - s * x, r[:, :, 2]], axis=2)  # · Rz(q_i)
-        return p + r @ self.tool
+        """(k, 3) tool positions at joints ``q`` (k, n): from the tool back to the base,
+        v ← t_i + A_i · Rz(q_i) · v (a vector per cycle, no rotation matrices)."""
+        c, s = np.cos(q), np.sin(q)
+        v = np.broadcast_to(self.tool, (len(q), 3))
+        w = np.empty((len(q), 3))
+        for i in range(len(self.pos) - 1, -1, -1):
+            x, y = v[:, 0], v[:, 1]
+            w[:, 0] = c[:, i] * x - s[:, i] * y
+            w[:, 1] = s[:, i] * x + c[:, i] * y
+            w[:, 2] = v[:, 2]
+            v = w @ self.rot[i].T + self.pos[i]
+        return v
 
 
 def block_max_error(largest: float, screen: np.ndarray,

@@ -37,7 +37,7 @@ from vrc.controller.master import MasterState
 from vrc.controller.model import DEFAULT_ROBOT, load_robot
 from vrc.controller.model.euler import matrix_to_zyz
 from vrc.controller.motion import JOINT_TOLERANCE, EntryState, MotionQueue
-from vrc.controller.path_error import ToolPositions, block_max_error
+from vrc.controller.path_error import SCREEN_MIN, ToolPositions, block_max_error
 from vrc.controller.servo import ControlLaw, JointReference, ServoError
 from vrc.interpreter.ports import HandAction
 from vrc.interpreter.sysvars import (
@@ -836,7 +836,7 @@ class ControlUnit:
         np.maximum(stats.max_err, np.abs(now_q[:done] - q).max(axis=0), out=stats.max_err)
         np.maximum(stats.peak_tau, np.abs(tau).max(axis=0), out=stats.peak_tau)
         fk = self.robot.fk
-        screen = self._tool_positions if self._trace is None else None
+        screen = self._tool_positions if self._trace is None and done >= SCREEN_MIN else None
         if plan.chain is not None and screen is not None:
             # the path error's largest without Pinocchio at every cycle (controller.path_error)
             pose = plan.pose
