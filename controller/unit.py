@@ -214,6 +214,8 @@ class _Stats:
 #: s of bus cycles a block runs at most (the progress shown and the run's limits are checked
 #: between blocks)
 BLOCK_S = 0.5
+#: the fewest cycles worth a block (the compiled block path costs about four cycles per call)
+MIN_BLOCK_CYCLES = 8
 
 
 class ControlUnit:
@@ -311,6 +313,8 @@ class ControlUnit:
         #: nothing can happen but the motion running on (1: cycle by cycle). Whoever reads the
         #: unit's state between cycles keeps it short (the live view: one interpolation tick)
         self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
+        #: fewer cycles than this run one by one (a block call has a cost of its own)
+        self.min_block_cycles = MIN_BLOCK_CYCLES
         #: the tool positions of many cycles at once, to screen a block's path errors
         self._tool_positions = ToolPositions.of(self.robot)
         if self.cell_monitor is not None and self.cell_monitor.contact is not None:
@@ -803,14 +807,15 @@ class ControlUnit:
         # start times): their ticks are quiet, and a limit checked after a cycle (--until,
         # the blocked time) is reached at the block's last cycle at the earliest
         span = horizon - t - 1e-6
-        if not span > tick:
+        if not span > tick * (self.min_block_cycles - 1):
             return False
         cycles = min(int(span / tick) + 1, self.max_block_cycles)
-        if cycles < 2:
+        fewest = max(2, self.min_block_cycles)
+        if cycles < fewest:
             return False
         servo, queue = self.servo, self.queue
         plan = queue.plan_block(tick, cycles, (servo.command_lead, servo.position_lead))
-        if plan is None or plan.count < 2:
+        if plan is None or plan.count < fewest:
             return False
         from vrc.controller.sim import JointBlock
 

@@ -71,6 +71,7 @@ def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None
         unit.max_block_cycles = 1
     elif limit is not None:
         unit.max_block_cycles = limit
+        unit.min_block_cycles = 2
     default = unit.max_block_cycles
     unit.load(program, options.vars_file)
     run_block = unit.servo.run_block
