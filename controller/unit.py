@@ -16,6 +16,7 @@ emergency stop. Everything runs on the virtual clock; ``--realtime`` only paces 
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import gc
 import json
@@ -877,10 +878,17 @@ class ControlUnit:
         I/O, the hands and the programs have nothing to do at them (the block ends before
         anything can happen), so only the tick clock and the clocks they read move on."""
         last = None
-        for t in starts:  # the same float sums as cycle by cycle (they decide the ticks)
-            if t + 1e-12 >= self._next_tick:
-                self._next_tick += self._tick_s
-                last = t
+        k = 0
+        while True:  # tick by tick: the same float sums as cycle by cycle (they decide them)
+            # the first cycle at whose start the next tick is due (t + 1e-12 >= next tick)
+            k = max(bisect.bisect_left(starts, self._next_tick - 1e-12, k) - 1, k)
+            while k < len(starts) and not starts[k] + 1e-12 >= self._next_tick:
+                k += 1  # (from one cycle before: the cycle's own test decides, not rounding)
+            if k == len(starts):
+                break
+            self._next_tick += self._tick_s
+            last = starts[k]
+            k += 1
         if last is None:
             return
         self.io.now = last
