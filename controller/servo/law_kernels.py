@@ -23,6 +23,9 @@ Array layouts (float64, C order; ``n`` joints):
   ``C_ARM`` armature k_r² I_m [kg·m²], ``C_VISC`` [N·m·s/rad], ``C_CMEAN``, ``C_CHALF`` [N·m];
 * workspaces ``ws`` (n, WS_W) and ``sc`` (N_SC, n), contents undefined between calls.
 
+The small helpers are inlined into their callers (``inline="always"``): fewer functions to
+compile on a fresh install (a cold compile of one law costs a few CPU seconds, mostly the RNEA).
+
 This module is imported only when a torque or feed-forward law is built (a decentralized run
 neither compiles nor loads it).
 """
@@ -72,7 +75,7 @@ N_SC = 6
 
 # --------------------------------------------------------------------------- rigid-body dynamics
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _rotations(q, body, ws):  # pragma: no cover - compiled
     """R_i = rot_i · Rz(q_i) into ws[i, _W_R:_W_R+9] (row-major)."""
     for i in range(q.shape[0]):
@@ -185,14 +188,14 @@ def rnea_into(q, qd, qdd, body, gx, gy, gz, ws, tau):  # pragma: no cover - comp
         par[_W_F + 5] += fa2 + px * fl1 - py * fl0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def gravity_into(q, body, gx, gy, gz, ws, zeros, tau):  # pragma: no cover - compiled
     """Gravity torque g(q) (n,) N·m into ``tau`` (as :meth:`Robot.gravity`); ``zeros`` (n,)
     must hold zeros (the RNEA at q̇ = q̈ = 0)."""
     rnea_into(q, zeros, zeros, body, gx, gy, gz, ws, tau)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _transform_matrix(w, px, py, pz, X):  # pragma: no cover - compiled
     """X (6, 6): the motion transform parent → child [[Rᵀ, −Rᵀ[p]×], [0, Rᵀ]] of ws row ``w``."""
     for r in range(6):
@@ -285,7 +288,7 @@ def mass_matrix_into(q, body, armature, ws, M):  # pragma: no cover - compiled
             M[i, j - 1] = f[5]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def friction_add(v, coef, inv_eps, tau):  # pragma: no cover - compiled
     """tau += the model's joint friction at velocity ``v`` (n,) rad/s (as :meth:`Robot.friction`):
     viscous·v + (mean + half·t)·t, t = tanh(v/ε)."""
@@ -294,7 +297,7 @@ def friction_add(v, coef, inv_eps, tau):  # pragma: no cover - compiled
         tau[i] = tau[i] + (coef[C_VISC, i] * v[i] + (coef[C_CMEAN, i] + coef[C_CHALF, i] * t) * t)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def predict_into(q, qd, qdd, lead, q_out, qd_out):  # pragma: no cover - compiled
     """The state ``lead`` s ahead under constant acceleration ``qdd`` (n,) rad/s² (as
     :func:`vrc.controller.servo.delay.predict_state`): q + q̇ L + ½ q̈ L², q̇ + q̈ L."""
@@ -306,7 +309,7 @@ def predict_into(q, qd, qdd, lead, q_out, qd_out):  # pragma: no cover - compile
 
 # --------------------------------------------------------------------------------------- laws
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _friction_velocity(mode, r_q, r_qd, q, qd, coef, out):  # pragma: no cover - compiled
     """The velocity friction is compensated at (laws._friction_velocity); False for NONE."""
     n = q.shape[0]
@@ -325,9 +328,11 @@ def _friction_velocity(mode, r_q, r_qd, q, qd, coef, out):  # pragma: no cover -
 
 
 @njit(cache=True, nogil=True)
-def feedforward_torque(cfg, body, coef, r_q, r_qdd, ws, sc, tau):  # pragma: no cover
+def feedforward_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc,
+                       tau):  # pragma: no cover - compiled
     """FeedforwardLaw's torque offset g(q_d) + diag(B(q_d)) q̈_d (n,) N·m into ``tau`` (its
-    velocity offset is q̇_d itself); reference only."""
+    velocity offset is q̇_d itself): from the reference only (``lead``, ``r_qd``, ``f_q``,
+    ``f_qd`` unused; the arguments of the torque laws, so that a caller treats all alike)."""
     n = r_q.shape[0]
     for i in range(n):
         sc[SC_ZERO, i] = 0.0
@@ -388,14 +393,16 @@ def law_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc,
     """The torque (n,) N·m of the law ``cfg[CFG_LAW]`` into ``tau``: the entry point of a
     compiled bus-cycle loop. Reference ``r_q`` rad, ``r_qd`` rad/s, ``r_qdd`` rad/s² at
     t + lead; feedback ``f_q``, ``f_qd`` measured at t (the torque laws extrapolate it by
-    ``lead`` s, as ServoSim.command_for does; the feed-forward law ignores it)."""
+    ``lead`` s, as ServoSim.command_for does; the feed-forward law ignores it). The three law
+    kernels below take the same arguments: a caller that knows its law calls one of them
+    directly (this dispatch compiles all three)."""
     code = int(cfg[CFG_LAW])
     if code == LAW_COMPUTED_TORQUE:
         computed_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
     elif code == LAW_PD_GRAVITY:
         pd_gravity_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
     else:
-        feedforward_torque(cfg, body, coef, r_q, r_qdd, ws, sc, tau)
+        feedforward_torque(cfg, body, coef, lead, r_q, r_qd, r_qdd, f_q, f_qd, ws, sc, tau)
 
 
 # ------------------------------------------------------------------------------ packing (Python)

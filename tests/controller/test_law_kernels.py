@@ -151,7 +151,7 @@ def test_law_torque_dispatches_like_the_laws():
     ref, fb = _random_cycle(robot, rng)
     ws, sc = K.workspace(robot.dof)
     for law in _laws(robot, robot.gains, True):
-        _, cfg, body, coef, *_ = law._kernel
+        _, cfg, body, coef, *_ = law.kernel
         tau = np.empty(robot.dof)
         K.law_torque(cfg, body, coef, 2e-3, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
         _close(tau, law.update_ahead(ref, fb, 2e-3).torque)
@@ -159,10 +159,10 @@ def test_law_torque_dispatches_like_the_laws():
 
 def test_models_without_a_serial_chain_keep_the_pinocchio_path():
     fivebar = load_robot("fivebar")
-    law = make_law("feedforward", fivebar)
-    assert not law.compiled
-    with pytest.raises(ServoError, match="serial chain"):
-        make_law("feedforward", fivebar, compiled=True)
+    for name in ("feedforward", "pd-gravity", "computed-torque"):
+        assert not make_law(name, fivebar).compiled
+        with pytest.raises(ServoError, match="no compiled servo law"):
+            make_law(name, fivebar, compiled=True)
     assert not make_law("pd-gravity", load_robot("puma560"), compiled=False).compiled
 
 
