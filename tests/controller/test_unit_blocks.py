@@ -5,8 +5,10 @@ trace (every cycle's row, byte for byte), the same motion start and end times â€
 driven from outside (HOLD, START, override, CANCEL between cycles), through I/O waits, hands,
 fly-by, DELAY and PULSE, and injected faults (a block ends at the fault's cycle).
 
-While ``run_block`` is the cycle loop (controller/sim.py) the floats are the same; a compiled
-block path is held to the same runs by the servo's own equivalence tests.
+With ``run_block``'s reference path (the cycle loop, ``ServoSim.block_path = False``) the runs
+are byte-identical, traces included; with its compiled block path (the default) the summaries
+are identical and the traces equal to 1e-9 (the compiled drives may write a -0.0 where Python
+wrote 0.0, or differ in the last bits: the servo's own equivalence tests hold it to 1e-9).
 """
 
 from __future__ import annotations
@@ -54,12 +56,13 @@ END mixed
 
 
 def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None,
-         limit: int | None = None, trace: bool = True, **kw):
+         limit: int | None = None, trace: bool = True, reference: bool = False, **kw):
     """The run of ``program`` (cycle by cycle unless ``blocks``): (summary without its wall
     time, the motions' (state, start, end, arrival error), trace bytes, console, cycles run in
     blocks, blocks ended early). ``script``: cycle number -> action on the unit between cycles;
     ``limit``: the most cycles a block may run; ``trace``: write the trace (without, a block's
-    path errors are screened: controller.path_error)."""
+    path errors are screened: controller.path_error); ``reference``: ``run_block`` cycle by
+    cycle (its reference path)."""
     var = program.with_suffix(".var")
     io = program.with_suffix("").with_suffix(".io.toml")
     trace = tmp_path / f"{program.stem}-{int(blocks)}.csv" if trace else None
@@ -73,6 +76,7 @@ def _run(program: Path, blocks: bool, tmp_path: Path, script: dict | None = None
         unit.max_block_cycles = limit
         unit.min_block_cycles = 2
     default = unit.max_block_cycles
+    unit.servo.block_path = not reference
     unit.load(program, options.vars_file)
     run_block = unit.servo.run_block
     counts = {"cycles": 0, "early": 0, "longest": 0}
@@ -111,18 +115,34 @@ def _assert_same_runs(program: Path, tmp_path: Path, **kw) -> dict:
     b = _run(program, True, tmp_path, **kw)
     assert a[0] == b[0]  # the summary
     assert a[1] == b[1]  # each motion's state, start, end and arrival error
-    assert a[2] == b[2]  # the trace, every cycle's row
+    if kw.get("reference"):
+        assert a[2] == b[2]  # the trace, every cycle's row, byte for byte
+    else:
+        _assert_same_trace(a[2], b[2])
     assert a[3] == b[3]  # the console
     assert a[4]["cycles"] == 0
     return {"summary": b[0], **b[4]}
 
 
-@pytest.mark.parametrize("control, trace", [("decentralized", True), ("decentralized", False),
-                                            ("computed-torque", False)])
-def test_pack_in_blocks_is_the_cycle_by_cycle_run(control, trace, tmp_path):
+def _assert_same_trace(a: bytes, b: bytes) -> None:
+    """Two traces with the same rows and columns, the numbers equal to 1e-9."""
+    rows_a, rows_b = a.decode().splitlines(), b.decode().splitlines()
+    assert len(rows_a) == len(rows_b) and rows_a[:1] == rows_b[:1]
+    for k, (x, y) in enumerate(zip(rows_a[1:], rows_b[1:], strict=True), 1):
+        if x == y:
+            continue
+        for u, v in zip(x.split(","), y.split(","), strict=True):
+            if u != v:
+                assert abs(float(u) - float(v)) <= 1e-9, f"row {k}: {u} != {v}"
+
+
+@pytest.mark.parametrize("control, trace, reference", [
+    ("decentralized", True, True), ("decentralized", True, False),
+    ("decentralized", False, False), ("computed-torque", False, False)])
+def test_pack_in_blocks_is_the_cycle_by_cycle_run(control, trace, reference, tmp_path):
     """pack (WAIT FOR an input, hands with a payload, I/O rules): most cycles run in blocks."""
     got = _assert_same_runs(PROGRAMS / "pack.pdl", tmp_path, control=control, cycles=1,
-                            trace=trace)
+                            trace=trace, reference=reference)
     cycles = round(got["summary"]["simulated_s"] / (got["summary"]["bus_cycle_ms"] * 1e-3))
     assert got["cycles"] > 0.8 * cycles
 
