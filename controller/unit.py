@@ -724,7 +724,8 @@ class ControlUnit:
                     gc.freeze()
                 skip = (self.skip_quiet_cycles and opts.trace is None and not opts.realtime)
                 blocks = (self.max_block_cycles > 1 and not opts.realtime
-                          and hasattr(self.servo, "run_block"))
+                          and opts.bus == "lockstep" and opts.fidelity == "full"
+                          and hasattr(self.servo, "run_block"))  # (a live bus paces cycles)
                 while True:
                     if blocks and not self._pacer.started:
                         self._begin_cycle()  # (a block may start at a tick's cycle)
