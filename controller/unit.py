@@ -16,6 +16,7 @@ emergency stop. Everything runs on the virtual clock; ``--realtime`` only paces 
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import gc
 import json
@@ -37,6 +38,7 @@ from vrc.controller.master import MasterState
 from vrc.controller.model import DEFAULT_ROBOT, load_robot
 from vrc.controller.model.euler import matrix_to_zyz
 from vrc.controller.motion import JOINT_TOLERANCE, EntryState, MotionQueue
+from vrc.controller.path_error import SCREEN_MIN, ToolPositions, block_max_error
 from vrc.controller.servo import ControlLaw, JointReference, ServoError
 from vrc.interpreter.ports import HandAction
 from vrc.interpreter.sysvars import (
@@ -210,6 +212,13 @@ class _Stats:
         self.peak_tau = np.zeros(self.n)
 
 
+#: s of bus cycles a block runs at most (the progress shown and the run's limits are checked
+#: between blocks)
+BLOCK_S = 0.5
+#: the fewest cycles worth a block (the compiled block path costs about four cycles per call)
+MIN_BLOCK_CYCLES = 8
+
+
 class ControlUnit:
     """One arm, its programs, drives and plant.
 
@@ -301,6 +310,17 @@ class ControlUnit:
         #: --fidelity ideal: jump over the cycles at which nothing can happen (a live view,
         #: which shows every cycle, turns it off)
         self.skip_quiet_cycles = options.fidelity == "ideal"
+        #: full fidelity: the most bus cycles run as one block (:meth:`_run_block`) where
+        #: nothing can happen but the motion running on (1: cycle by cycle). Whoever reads the
+        #: unit's state between cycles keeps it short (the live view: one interpolation tick)
+        self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
+        #: fewer cycles than this run one by one (a block call has a cost of its own)
+        self.min_block_cycles = MIN_BLOCK_CYCLES
+        #: the tool positions of many cycles at once, to screen a block's path errors
+        self._tool_positions = ToolPositions.of(self.robot)
+        if self.cell_monitor is not None and self.cell_monitor.contact is not None:
+            # the contact force each cycle records is the plant's of that very cycle
+            self.max_block_cycles = 1
 
     # -- building -------------------------------------------------------------------------------
     def _make_servo(self):
@@ -312,6 +332,9 @@ class ControlUnit:
             return IdealServo(self.robot, plant=self.plant,
                               cycle_s=1.0 / self.options.interpolation_hz)
         if self.options.bus == "lockstep":
+            from vrc.controller.numba_start import skip_blas_probe
+
+            skip_blas_probe()  # before the first compiled kernel loads (0.2 s of scipy less)
             from vrc.controller.sim import ServoSim  # here: the drive stack, for full fidelity
 
             world = self.cell_monitor.contact if self.cell_monitor else None
@@ -339,6 +362,11 @@ class ControlUnit:
             raise UsageError(f"--bus: {exc}") from None
         return LiveServo(self.robot, self.law, plant=self.plant, interface=interface,
                          channel=channel)
+
+    @property
+    def cycles_per_tick(self) -> int:
+        """Bus cycles per interpolation tick (at least 1)."""
+        return max(1, round(self._tick_s / self.cycle_s))
 
     def _compiled_kernels(self) -> bool | None:
         """None: the compiled kernels (from numba's cache, compiled first when missing);
@@ -573,12 +601,22 @@ class ControlUnit:
 
     def step_cycle(self) -> None:
         """Run one bus cycle (and the interpreter tick, when one is due)."""
+        self._begin_cycle()
+        self._run_cycle()
+
+    def _begin_cycle(self) -> None:
+        """What comes before a cycle's bus exchange: the faults to inject, the interpolation
+        tick when one is due."""
         t = self.time
         if self._injections:
             self._inject(t)
         if t + 1e-12 >= self._next_tick:
             self._next_tick += self._tick_s
             self._interpolation_tick(t)
+
+    def _run_cycle(self) -> None:
+        """The cycle's reference, bus exchange and recording (after :meth:`_begin_cycle`)."""
+        t = self.time
         servo = self.servo
         ref, (ref_cmd, ref_pos) = self.queue.reference(
             self.cycle_s, t, self.q, (servo.command_lead, servo.position_lead))
@@ -588,6 +626,10 @@ class ControlUnit:
         self.tau = np.array(self.servo.system.tau_joint)
         self.time = self._servo_time()
         self._record(t, ref)
+        self._check_stopped()
+
+    def _check_stopped(self) -> None:
+        """Supervision: the master stopped the drives (a fault) → the unit's error state."""
         stopped = self.servo.master.state in (MasterState.STOPPING, MasterState.STOPPED)
         if stopped and not self.fault:
             self.fault = self.servo.master.fault_report() or "drives stopped"
@@ -622,28 +664,35 @@ class ControlUnit:
         stats = self.stats
         np.maximum(stats.max_err, np.abs(ref.q - self.q), out=stats.max_err)
         np.maximum(stats.peak_tau, np.abs(self.tau), out=stats.peak_tau)
-        commanded = self.queue.current_trajectory_pose()
+        self._measure(t, ref.q, self.q, self.qd, self.tau, self.queue.current_trajectory_pose())
+
+    def _measure(self, t: float, ref_q: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                 tau: np.ndarray, commanded: np.ndarray | None) -> None:
+        """The path error of the cycle at ``t`` (s), its trace row and the work cell's sample:
+        reference ``ref_q``, measured ``q``, ``qd``, joint torque ``tau`` (n,), the plan's
+        commanded TCP pose (4, 4) (None while no motion runs)."""
         tcp = None
         if commanded is not None:
-            tcp = self.robot.fk(self.q)
+            tcp = self.robot.fk(q)
             d = commanded[:3, 3] - tcp[:3, 3]
             # |d| as np.linalg.norm computes it (sqrt of d·d), without its dispatch
+            stats = self.stats
             stats.max_path_err = max(stats.max_path_err, math.sqrt(float(d.dot(d))))
         if self._trace is not None:
             if tcp is None:
-                tcp = self.robot.fk(self.q)
+                tcp = self.robot.fk(q)
             changes = self.io.changes_since(self._io_mark)
             self._io_mark = len(self.io.changes)
             a, e, r = matrix_to_zyz(tcp[:3, :3])
             tcp6 = np.array([tcp[0, 3], tcp[1, 3], tcp[2, 3], a, e, r])
-            extra = self.cell_monitor.sample(self.q) if self.cell_monitor else ()
+            extra = self.cell_monitor.sample(q) if self.cell_monitor else ()
             from vrc.controller.trace import TraceRow
 
-            self._trace.write(TraceRow(t, ref.q, self.q, self.qd, self.tau, tcp6,
+            self._trace.write(TraceRow(t, ref_q, q, qd, tau, tcp6,
                                        _current_line(self.runtime), ";".join(map(str, changes)),
                                        extra))
         elif self.cell_monitor is not None:
-            self.cell_monitor.sample(self.q)
+            self.cell_monitor.sample(q)
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunSummary:
         """Run the loaded program to its end (or --cycles / --until); return the summary."""
@@ -674,8 +723,16 @@ class ControlUnit:
                     # (frozen as it is: a collection first would cost a full pass itself)
                     gc.freeze()
                 skip = (self.skip_quiet_cycles and opts.trace is None and not opts.realtime)
+                blocks = (self.max_block_cycles > 1 and not opts.realtime
+                          and opts.bus == "lockstep" and opts.fidelity == "full"
+                          and hasattr(self.servo, "run_block"))  # (a live bus paces cycles)
                 while True:
-                    self.step_cycle()
+                    if blocks and not self._pacer.started:
+                        self._begin_cycle()  # (a block may start at a tick's cycle)
+                        if not self._advance_block():
+                            self._run_cycle()
+                    else:
+                        self.step_cycle()
                     if progress is not None:
                         progress(self.time)
                     if self._pacer.started:
@@ -722,17 +779,27 @@ class ControlUnit:
             message = "; ".join(m for m in (message, report()) if m)
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
-    def _quiet_horizon(self) -> float:
+    def _quiet_horizon(self, injections: bool = False, ticks: bool = False) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
-        running on (a program wakes, an input or a hand changes, a run limit), or -inf."""
+        running on (a program wakes, an input or a hand changes, a run limit), or -inf.
+        ``injections``: a fault still to inject is one more such time (else: -inf while any
+        is left). ``ticks``: what only an interpolation tick can act on (a program that runs,
+        a new override, the run's end) makes the next tick the horizon (else: -inf)."""
         rt, opts = self.runtime, self.options
-        if (self.state is not UnitState.RUNNING or rt is None or self._injections
+        if (self.state is not UnitState.RUNNING or rt is None
+                or (self._injections and not injections)
                 or self.fault or (self.devices is not None and self.devices.has_sockets)):
             return -math.inf
-        wake = rt.quiet_until()
-        if wake is None:
-            return -math.inf
+        busy = ((rt.sysvars.get("$ARM_OVR", self._arm_ovr) != self._arm_ovr)  # a new override
+                or (rt.idle and self.queue.idle))  # the next tick ends the run
+        wake = None if busy else rt.quiet_until()
+        if wake is None:  # the programs act at the next tick
+            if not ticks:
+                return -math.inf
+            wake = self._next_tick
         limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
+        if self._injections:
+            limits.append(self._injections[0].at)
         if opts.until is not None:
             limits.append(opts.until)
         due = self.io_engine.next_due
@@ -740,6 +807,117 @@ class ControlUnit:
             limits.append(due)
         limits.extend(h.done_at for h in self.arm.pending_actuations)
         return min(limits)
+
+    def _advance_block(self) -> bool:
+        """Full fidelity: run the coming bus cycles as one block in one servo call
+        (``ServoSim.run_block``) when nothing can happen in them but the motion running on;
+        False (nothing run) when the next cycle is not such a cycle. The first cycle's
+        :meth:`_begin_cycle` has run (its tick, if one was due, is behind it).
+
+        The block ends with the last cycle that starts before the quiet horizon
+        (:meth:`_quiet_horizon`: a program waking, an input or hand change, an injection, a
+        run limit), and the motion
+        queue cuts it before a motion starts, blends or ends (:meth:`MotionQueue.plan_block`);
+        within it the programs only wait, so the interpolation ticks that fall in it have
+        nothing to do but their clocks. Everything the cycles record (the statistics, the path
+        error against the exact plan, the trace rows) is recorded per cycle from the block's
+        rows, as :meth:`step_cycle` records it; a fault ends the block at its cycle."""
+        tick = self.cycle_s
+        horizon = self._quiet_horizon(injections=True, ticks=True)
+        t = self.time
+        # the cycles that start before the horizon (by more than the float error of their
+        # start times): their ticks are quiet, and a limit checked after a cycle (--until,
+        # the blocked time) is reached at the block's last cycle at the earliest
+        span = horizon - t - 1e-6
+        if not span > tick * (self.min_block_cycles - 1):
+            return False
+        cycles = min(int(span / tick) + 1, self.max_block_cycles)
+        fewest = max(2, self.min_block_cycles)
+        if cycles < fewest:
+            return False
+        servo, queue = self.servo, self.queue
+        plan = queue.plan_block(tick, cycles, (servo.command_lead, servo.position_lead))
+        if plan is None or plan.count < fewest:
+            return False
+        from vrc.controller.sim import JointBlock
+
+        k = plan.count
+        if plan.chain is None:  # the hold position at rest, now and ahead
+            now_q = np.broadcast_to(queue.hold_q, (k, self.robot.dof))
+            zero = np.zeros_like(now_q)
+            ref_cmd, ref_pos = JointBlock(now_q, zero, zero), now_q
+        else:
+            now_q = plan.q[:, 0]
+            ref_cmd = JointBlock(np.ascontiguousarray(plan.q[:, 1]),
+                                 np.ascontiguousarray(plan.qd[:, 1]),
+                                 np.ascontiguousarray(plan.qdd[:, 1]))
+            ref_pos = np.ascontiguousarray(plan.q[:, 2])
+        out = servo.run_block(ref_cmd, ref_pos)
+        done = out.cycles
+        base = self._time_base
+        starts = [t, *(base + x for x in out.time[:done - 1].tolist())]  # each cycle's time
+        queue.commit_block(plan, done, starts[-1])
+        self._quiet_ticks(starts)
+        q, qd, tau = out.q, out.qd, out.tau_joint
+        stats = self.stats
+        np.maximum(stats.max_err, np.abs(now_q[:done] - q).max(axis=0), out=stats.max_err)
+        np.maximum(stats.peak_tau, np.abs(tau).max(axis=0), out=stats.peak_tau)
+        fk = self.robot.fk
+        screen = self._tool_positions if self._trace is None and done >= SCREEN_MIN else None
+        if plan.chain is not None and screen is not None:
+            # the path error's largest without Pinocchio at every cycle (controller.path_error)
+            pose = plan.pose
+            cmd = pose[:done, :3, 3] if pose is not None else screen(now_q[:done])
+            d = cmd - screen(q)
+            distance = np.sqrt((d * d).sum(axis=1))
+
+            def exact(j: int) -> float:  # what _measure finds at cycle j
+                commanded = pose[j] if pose is not None else fk(now_q[j])
+                e = commanded[:3, 3] - fk(q[j])[:3, 3]
+                return math.sqrt(float(e.dot(e)))
+
+            stats.max_path_err, ok = block_max_error(stats.max_path_err, distance, exact)
+            if not ok:
+                self._tool_positions = None
+            if self.cell_monitor is not None:
+                for j in range(done):
+                    self.cell_monitor.sample(q[j])
+        elif plan.chain is not None or self._trace is not None or self.cell_monitor is not None:
+            for j in range(done):
+                commanded = None
+                if plan.chain is not None:
+                    commanded = plan.pose[j] if plan.pose is not None else fk(now_q[j])
+                self._measure(starts[j], now_q[j], q[j], qd[j], tau[j], commanded)
+        self.q_ref = now_q[done - 1]
+        self.q, self.qd, self.tau = q[done - 1].copy(), qd[done - 1].copy(), tau[done - 1].copy()
+        self.time = self._servo_time()
+        self._check_stopped()
+        return True
+
+    def _quiet_ticks(self, starts: list[float]) -> None:
+        """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
+        I/O, the hands and the programs have nothing to do at them (the block ends before
+        anything can happen), so only the tick clock and the clocks they read move on."""
+        last = None
+        k = 0
+        while True:  # tick by tick: the same float sums as cycle by cycle (they decide them)
+            # the first cycle at whose start the next tick is due (t + 1e-12 >= next tick)
+            k = max(bisect.bisect_left(starts, self._next_tick - 1e-12, k) - 1, k)
+            while k < len(starts) and not starts[k] + 1e-12 >= self._next_tick:
+                k += 1  # (from one cycle before: the cycle's own test decides, not rounding)
+            if k == len(starts):
+                break
+            self._next_tick += self._tick_s
+            last = starts[k]
+            k += 1
+        if last is None:
+            return
+        self.io.now = last
+        self.arm.tick(last)  # no hand is due before the horizon: its clock only
+        rt = self.runtime
+        rt.now = last
+        if not self.queue.idle:
+            self._progress_at = last
 
     def _skip_quiet_cycles(self) -> None:
         """--fidelity ideal: run the cycles before the next instant something can happen as
