@@ -25,7 +25,11 @@ pytestmark = [pytest.mark.vcan, pytest.mark.usefixtures("vcan0")]
 EmcyCode, Obj, EDS_PATH = cia402.EmcyCode, cia402.Obj, eds.EDS_PATH
 
 NODE = 1
-PERIOD_S = 0.010  # SYNC period = interpolation period 0x60C2 (10 ms, as ros2_canopen's tests)
+# SYNC period = interpolation period 0x60C2: 10 ms, as ros2_canopen's tests; 25 ms in the QEMU
+# guest, whose emulated CPU (TCG, 20-50x slower than the host) brings the drive thread's work
+# per SYNC (about 0.5 ms on the host) close to 10 ms, so that a free-running SYNC producer
+# would queue frames faster than the drive answers them (nothing tested depends on the period)
+PERIOD_S = 0.025 if os.environ.get("VRC_VCAN_GUEST") == "1" else 0.010
 COUNTS_PER_RAD = 100.0 * 4096 / (2 * math.pi)  # joint rad -> increments (conftest's axis)
 # Python under emulation is ~18x slower: canopen's default state-switch time-outs (0.4-0.8 s)
 # are meant for real hardware, so they are scaled when running in the guest.
