@@ -33,25 +33,11 @@ neither compiles nor loads it).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-try:  # numba is a dependency; without it (or with VRC_NO_JIT=1) the laws use Pinocchio
-    if os.environ.get("VRC_NO_JIT"):
-        raise ImportError("VRC_NO_JIT set")
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised only on installs without numba
-    AVAILABLE = False
-
-    def njit(*args, **kwargs):
-        def wrap(f):
-            return f
-
-        return wrap if not args or not callable(args[0]) else args[0]
-
+# numba's njit, or without numba (or with VRC_NO_JIT=1) a no-op: the laws then use Pinocchio
+from vrc.drives.kernel import AVAILABLE, njit  # noqa: F401  (AVAILABLE: read by laws.py)
 
 # law codes (CFG_LAW); the decentralized law needs no kernel
 LAW_FEEDFORWARD, LAW_PD_GRAVITY, LAW_COMPUTED_TORQUE = 1, 2, 3

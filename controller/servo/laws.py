@@ -195,7 +195,27 @@ def _friction_velocity(
     return None
 
 
-class PdGravityLaw(ServoLaw):
+class _TorqueLaw(ServoLaw):
+    """A centralized (CST) law with a compiled path: :attr:`kernel` when the model offers it,
+    else the Pinocchio path ``_update`` (its reference)."""
+
+    def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        return self.update_ahead(ref, fb, 0.0) if self.kernel is not None \
+            else self._update(ref, fb)
+
+    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
+        if self.kernel is None:
+            return super().update_ahead(ref, fb, lead)
+        fn, cfg, body, coef, ws, sc = self.kernel
+        tau = np.empty(self.dof)
+        fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
+        return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
+
+    def _update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
+        raise NotImplementedError
+
+
+class PdGravityLaw(_TorqueLaw):
     """τ = K_P e + K_D ė + g(q) with e = q_d − q (seed 001); ``gravity=False`` gives plain PD.
 
     ``kp`` (n,) N·m/rad, ``kd`` (n,) N·m·s/rad, joint side. ``friction`` adds the model's
@@ -224,18 +244,6 @@ class PdGravityLaw(ServoLaw):
         self.kernel = _compiled_law(model, compiled, "LAW_PD_GRAVITY", self, gravity)
         self.compiled = self.kernel is not None
 
-    def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
-        return self.update_ahead(ref, fb, 0.0) if self.kernel is not None \
-            else self._update(ref, fb)
-
-    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
-        if self.kernel is None:
-            return super().update_ahead(ref, fb, lead)
-        fn, cfg, body, coef, ws, sc = self.kernel
-        tau = np.empty(self.dof)
-        fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
-        return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
-
     def _update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
         """The Pinocchio path (the reference of the compiled one)."""
         tau = self.kp * (ref.q - fb.q) + self.kd * (ref.qd - fb.qd)
@@ -247,7 +255,7 @@ class PdGravityLaw(ServoLaw):
         return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
 
 
-class ComputedTorqueLaw(ServoLaw):
+class ComputedTorqueLaw(_TorqueLaw):
     """Inverse dynamics control (seed 001): τ = B(q) v + C(q,q̇)q̇ + g(q) (+ friction), with
     v = q̈_d + K_D ė + K_P e, so that an exact model leaves ë + K_D ė + K_P e = 0.
 
@@ -282,18 +290,6 @@ class ComputedTorqueLaw(ServoLaw):
         self.kernel = _compiled_law(model, compiled if self._rigid is not None else False,
                                      "LAW_COMPUTED_TORQUE", self)
         self.compiled = self.kernel is not None
-
-    def update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
-        return self.update_ahead(ref, fb, 0.0) if self.kernel is not None \
-            else self._update(ref, fb)
-
-    def update_ahead(self, ref: JointReference, fb: JointFeedback, lead: float) -> ServoCommand:
-        if self.kernel is None:
-            return super().update_ahead(ref, fb, lead)
-        fn, cfg, body, coef, ws, sc = self.kernel
-        tau = np.empty(self.dof)
-        fn(cfg, body, coef, lead, ref.q, ref.qd, ref.qdd, fb.q, fb.qd, ws, sc, tau)
-        return ServoCommand(SetpointKind.TORQUE, ref.q, self._zeros, tau)
 
     def _update(self, ref: JointReference, fb: JointFeedback) -> ServoCommand:
         """The Pinocchio path (the reference of the compiled one)."""
