@@ -75,19 +75,69 @@ def _proc_cpu(pid: int) -> float:
         return 0.0
 
 
-def _open_view(unit, program: Path):
-    """The view as `vrc run --view 0` opens it (at ``VRC_BENCH_VIEW_FPS`` when set)."""
-    from vrc.controller.commands import run as run_command
-    from vrc.controller.view import live
+def _build(program: Path, cycles: int, view: bool):
+    """(unit, live view or None) exactly as ``vrc run PROGRAM --cycles N [--view 0]`` builds
+    them (:func:`controller.commands.run._build`, with ``--view-fps`` from
+    ``VRC_BENCH_VIEW_FPS`` when set); the program's output and the view's URL line go nowhere."""
+    import argparse
 
-    fps = _fps()
-    if fps is None or not hasattr(live, "DEFAULT_FPS"):
-        return run_command._open_view(unit, program, 0)
-    default, live.DEFAULT_FPS = live.DEFAULT_FPS, fps
+    from vrc.controller.commands import run as run_command
+
+    parser = argparse.ArgumentParser()
+    run_command.configure(parser)
+    argv = [str(program), "--cycles", str(cycles)]
+    if view:
+        argv += ["--view", "0"]
+        if _fps() is not None:
+            argv += ["--view-fps", str(_fps())]
+    args = parser.parse_args(argv)
+    saved = sys.stdout, sys.stderr
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (the unit keeps writing)
     try:
-        return run_command._open_view(unit, program, 0)
+        unit, live, _program, _trace, _scratch = run_command._build(args)
     finally:
-        live.DEFAULT_FPS = default
+        sys.stdout, sys.stderr = saved
+    return unit, live
+
+
+def _run_unit(unit, view):
+    """``unit.run`` as `vrc run` calls it (:func:`controller.commands.run._run`): with the
+    view's publisher as the progress callback when there is a view."""
+    if view is not None and hasattr(view, "publisher"):
+        return unit.run(view.publisher(None, unit))
+    return unit.run()
+
+
+def _threads(pid: int) -> dict[str, float]:
+    """CPU seconds so far of each thread of ``pid`` by name (``/proc/PID/task/*/stat``; threads
+    of one name summed)."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    with contextlib.suppress(OSError):
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            try:
+                text = (task / "stat").read_text()
+            except OSError:
+                continue
+            name = text[text.index("(") + 1:text.rindex(")")]
+            fields = text.rsplit(")", 1)[1].split()
+            out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def _browser_kinds(pids: list[int]) -> dict[str, float]:
+    """CPU seconds so far of the browser's processes by kind: renderer (the page's scripts,
+    layout, painting), gpu (the software rasterizer: WebGL and compositing), other."""
+    out = {"renderer": 0.0, "gpu": 0.0, "other": 0.0}
+    for pid in pids:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        kind = ("renderer" if b"--type=renderer" in cmd else
+                "gpu" if b"--type=gpu-process" in cmd else "other")
+        out[kind] += _proc_cpu(pid)
+    return out
 
 
 def _browser_pids() -> list[int]:
@@ -135,26 +185,12 @@ def _fps() -> float | None:
 
 
 def _run_once(program: Path, mode: str, browser) -> dict:
-    """One run of ``program``; mode none|closed|browser. Returns rtf, frames, feed (CPU of this
-    process's other threads / control loop's), view (view process CPU / control loop's), load."""
-    from vrc.controller.unit import ControlUnit, RunOptions
-
-    def companion(suffix: str) -> Path | None:
-        path = program.with_suffix(suffix)
-        return path if path.is_file() else None
-
-    options = RunOptions(program=program, cycles=CYCLES, vars_file=companion(".var"),
-                         io_file=companion(".io.toml"), cell=companion(".cell.toml"))
-    unit = ControlUnit(options, write=lambda _text: None)
-    unit.load(program, options.vars_file)
-    view = page = None
-    if mode != "none":
-        saved, sys.stderr = sys.stderr, open(os.devnull, "w")  # noqa: SIM115 (its URL line)
-        try:
-            view = _open_view(unit, program)
-        finally:
-            sys.stderr.close()
-            sys.stderr = saved
+    """One run of ``program``; mode none|closed|browser. Returns rtf, load (before, after),
+    cpu (control loop thread CPU per simulated s), feed (CPU of this process's other threads /
+    control loop's, %), view (view process CPU / control loop's, %), browser [cores] and its
+    split by process kind, frames published, wall [s]."""
+    unit, view = _build(program, CYCLES, mode != "none")
+    page = None
     if view is not None and browser is not None:  # without one, "closed" = never opened
         page = browser.new_page(viewport={"width": 1000, "height": 760})
         page.goto(view.url, timeout=_LOAD_TIMEOUT_MS)
@@ -173,23 +209,29 @@ def _run_once(program: Path, mode: str, browser) -> dict:
         frames0 = view.frames if view is not None else 0
         view_cpu0 = _proc_cpu(view._proc.pid) if view is not None else 0.0
         pids = _browser_pids() if browser is not None else []
-        browser0 = _browser_cpu(pids)
+        kinds0 = _browser_kinds(pids)
+        threads0 = _threads(os.getpid())
         t0, main0, proc0 = time.perf_counter(), time.thread_time(), time.process_time()
-        summary = unit.run()
+        summary = _run_unit(unit, view)
         wall = time.perf_counter() - t0
         main = time.thread_time() - main0
         others = time.process_time() - proc0 - main
+        threads1 = _threads(os.getpid())
         view_cpu = (_proc_cpu(view._proc.pid) - view_cpu0) if view is not None else 0.0
         frames = (view.frames - frames0) if view is not None else 0
-        browser_cpu = _browser_cpu(pids) - browser0
+        kinds = {k: (v - kinds0[k]) / wall for k, v in _browser_kinds(pids).items()}
     finally:
         if page is not None:
             page.close()
         if view is not None:
             view.close()
+        unit.close()
+    busy = {name: cpu - threads0.get(name, 0.0) for name, cpu in threads1.items()}
     return {"rtf": summary.simulated_s / wall, "frames": frames, "feed": 100 * others / main,
-            "view": 100 * view_cpu / main, "load": load, "cpu": main / summary.simulated_s,
-            "browser": browser_cpu / wall, "quiet": quiet}
+            "view": 100 * view_cpu / main, "load": load, "load_after": os.getloadavg()[0],
+            "cpu": main / summary.simulated_s, "browser": sum(kinds.values()), "kinds": kinds,
+            "quiet": quiet, "wall": wall,
+            "threads": {k: v for k, v in busy.items() if v > 0.005}}
 
 
 def _alternating(program: Path, browser) -> list[float]:
@@ -200,19 +242,7 @@ def _alternating(program: Path, browser) -> list[float]:
     switch): drift in the machine's load at time scales above a few seconds cancels out."""
     import threading
 
-    from vrc.controller.unit import ControlUnit, RunOptions
-
-    options = RunOptions(program=program, cycles=ALT_CYCLES,
-                         vars_file=program.with_suffix(".var"),
-                         io_file=program.with_suffix(".io.toml"))
-    unit = ControlUnit(options, write=lambda _text: None)
-    unit.load(program, options.vars_file)
-    saved, sys.stderr = sys.stderr, open(os.devnull, "w")  # noqa: SIM115 (its URL line)
-    try:
-        view = _open_view(unit, program)
-    finally:
-        sys.stderr.close()
-        sys.stderr = saved
+    unit, view = _build(program, ALT_CYCLES, True)
     page = browser.new_page(viewport={"width": 1000, "height": 760})
     segments: list[tuple[bool, float]] = []  # (updated, real-time factor)
     done = threading.Event()
@@ -236,12 +266,13 @@ def _alternating(program: Path, browser) -> list[float]:
         _browser_quiet()
         switcher = threading.Thread(target=switch, name="bench-switch", daemon=True)
         switcher.start()
-        unit.run()
+        _run_unit(unit, view)
         done.set()
         switcher.join(timeout=5.0)
     finally:
         page.close()
         view.close()
+        unit.close()
     out = []
     for k in range(1, len(segments) - 1):
         on, rtf = segments[k]
@@ -309,6 +340,17 @@ def _browser():
         return None, None
 
 
+def _log_run(k: int, repeats: int, mode: str, r: dict) -> None:
+    kinds = r["kinds"]
+    threads = " ".join(f"{name} {cpu:.2f}s" for name, cpu in sorted(r["threads"].items()))
+    print(f"view bench: repeat {k + 1}/{repeats} {mode:7s} rtf {r['rtf']:.3f} "
+          f"load {r['load']:.2f}->{r['load_after']:.2f} loop cpu/sim s {r['cpu']:.4f} "
+          f"frames {r['frames']} other threads {r['feed']:.2f} % "
+          f"view process {r['view']:.1f} % browser {r['browser']:.2f} cores "
+          f"(renderer {kinds['renderer']:.2f}, gpu {kinds['gpu']:.2f}; quiet after "
+          f"{r['quiet']:.0f} s) threads [{threads}]", file=sys.stderr, flush=True)
+
+
 def run(quick: bool = False) -> BenchReport:
     """Measure; ``quick`` does one repeat."""
     repeats = 1 if quick else max(1, int(os.environ.get("VRC_BENCH_VIEW_REPEATS", "5")))
@@ -316,6 +358,7 @@ def run(quick: bool = False) -> BenchReport:
     pw, browser = _browser()
     modes = MODES if browser is not None else ("none", "closed")
     runs: list[dict[str, dict]] = []
+    loads = [os.getloadavg()[0]]
     try:
         # the first run of a process pays for compiling and warming caches: not counted
         warm = _run_once(program, "none", None)
@@ -327,17 +370,16 @@ def run(quick: bool = False) -> BenchReport:
             for mode in order:
                 r = _run_once(program, mode, browser)
                 runs[-1][mode] = r
-                print(f"view bench: repeat {k + 1}/{repeats} {mode:7s} rtf {r['rtf']:.3f} "
-                      f"load {r['load']:.2f} loop cpu/sim s {r['cpu']:.3f} "
-                      f"frames {r['frames']} feed cpu {r['feed']:.2f} % "
-                      f"view process cpu {r['view']:.1f} % browser {r['browser']:.2f} cores "
-                      f"(quiet after {r['quiet']:.0f} s)",
-                      file=sys.stderr, flush=True)
+                loads += [r["load"], r["load_after"]]
+                _log_run(k, repeats, mode, r)
         alternating = [] if browser is None else _alternating(program, browser)
-        alone = {} if browser is None else _renderer_alone(browser)
+        loads.append(os.getloadavg()[0])
         if alternating:
             print("view bench: alternating segments, slowdown % while updated: "
-                  + " ".join(f"{x:.1f}" for x in alternating), file=sys.stderr, flush=True)
+                  + " ".join(f"{x:.1f}" for x in alternating)
+                  + f"; load {os.getloadavg()[0]:.2f}", file=sys.stderr, flush=True)
+        alone = {} if browser is None else _renderer_alone(browser)
+        loads.append(os.getloadavg()[0])
     finally:
         if browser is not None:
             browser.close()
@@ -347,49 +389,57 @@ def run(quick: bool = False) -> BenchReport:
     def med(mode: str, key: str) -> float:
         return float(np.median([r[mode][key] for r in runs]))
 
-    def slowdown(mode: str) -> float:  # paired with the same repeat's run without a view
-        return float(np.median([100 * (1 - r[mode]["rtf"] / r["none"]["rtf"]) for r in runs]))
+    def ratios(mode: str, key: str) -> np.ndarray:  # paired with the same repeat's no-view run
+        return np.array([r[mode][key] / r["none"][key] for r in runs])
 
-    def extra_work(mode: str) -> float:  # the control loop's own CPU per simulated s, paired
-        return float(np.median([100 * (r[mode]["cpu"] / r["none"]["cpu"] - 1) for r in runs]))
+    def kind(mode: str, name: str) -> float:
+        return float(np.median([r[mode]["kinds"][name] for r in runs]))
 
-    rows = [BenchRow("run real-time factor, no view", med("none", "rtf"), "x", None,
+    rows = [BenchRow("load average (1 min), lowest seen", float(min(loads)), ""),
+            BenchRow("load average (1 min), highest seen", float(max(loads)), ""),
+            BenchRow("run real-time factor, no view", med("none", "rtf"), "x", None,
                      Better.HIGHER),
-            BenchRow("load average (1 min) during the runs", med("none", "load"), ""),
-            BenchRow("control loop CPU per simulated s, no view", med("none", "cpu"), "s/s"),
-            BenchRow("run real-time factor, view served, tab closed", med("closed", "rtf"), "x",
-                     None, Better.HIGHER),
-            BenchRow("slowdown with a closed tab", slowdown("closed"), "%", 5.0),
-            BenchRow("control loop's extra CPU per simulated s, closed tab", extra_work("closed"),
-                     "%", 5.0),
-            BenchRow("feeding thread's CPU / control loop's CPU, closed tab",
-                     med("closed", "feed"), "%", 1.0),
-            BenchRow("snapshots sent per run, closed tab (median)", med("closed", "frames"), "",
-                     0.0)]
-    if browser is not None:
+            BenchRow("control loop CPU per simulated s, no view", med("none", "cpu"), "s/s")]
+    for mode, label in (("closed", "view served, tab closed"),
+                        ("browser", "view open in Chromium")):
+        if mode not in modes:
+            continue
+        rtf, cpu = ratios(mode, "rtf"), ratios(mode, "cpu")
         rows += [
-            BenchRow("run real-time factor, view open in Chromium", med("browser", "rtf"), "x",
-                     None, Better.HIGHER),
-            BenchRow("slowdown with the view connected", slowdown("browser"), "%", 5.0),
-            BenchRow("control loop's extra CPU per simulated s, connected",
-                     extra_work("browser"), "%", 5.0),
-            BenchRow("feeding thread's CPU / control loop's CPU, connected",
-                     med("browser", "feed"), "%", 5.0),
-            BenchRow("view process CPU / control loop's CPU, connected", med("browser", "view"),
-                     "%"),
-            BenchRow("browser CPU during the run, connected", med("browser", "browser"),
-                     "cores"),
-            BenchRow("snapshots sent per run, connected (median)", med("browser", "frames"), "")]
+            BenchRow(f"RTF with / without, {label} (median)", float(np.median(rtf)), "",
+                     0.95, Better.HIGHER),
+            BenchRow(f"RTF with / without, {label} (lowest)", float(rtf.min()), ""),
+            BenchRow(f"RTF with / without, {label} (highest)", float(rtf.max()), ""),
+            BenchRow(f"control loop CPU per simulated s with / without, {label} (median)",
+                     float(np.median(cpu)), "", 1.05),
+            BenchRow(f"control loop CPU per simulated s with / without, {label} (spread)",
+                     float(cpu.max() - cpu.min()), ""),
+            BenchRow(f"other threads' CPU / control loop's, {label}", med(mode, "feed"), "%",
+                     1.0),
+            BenchRow(f"view process CPU / control loop's, {label}", med(mode, "view"), "%"),
+            BenchRow(f"states published per run, {label} (median)", med(mode, "frames"), "")]
+    if browser is not None:
+        rows += [BenchRow("browser CPU during the run, connected", med("browser", "browser"),
+                          "cores"),
+                 BenchRow("  of it the renderer process (scripts, layout, paint)",
+                          kind("browser", "renderer"), "cores"),
+                 BenchRow("  of it the GPU process (software WebGL, compositing)",
+                          kind("browser", "gpu"), "cores")]
     if alone:
         rows += [BenchRow("browser CPU, page open, no run, arm still", alone["still"], "cores"),
                  BenchRow("browser CPU, page open, no run, arm moving", alone["moving"],
                           "cores")]
     if alternating:
+        alt = np.array(alternating)
         rows += [BenchRow("slowdown while the page is updated, alternating segments (median)",
-                          float(np.median(alternating)), "%", 5.0),
-                 BenchRow("alternating segments paired", float(len(alternating)), "")]
-    notes = (f"programs/pack.pdl --cycles {CYCLES} in lock-step, {repeats} repeat(s), rotating "
-             "order, slowdowns paired per repeat, medians; the view runs in its own process"
+                          float(np.median(alt)), "%", 5.0),
+                 BenchRow("  alternating segments: lowest", float(alt.min()), "%"),
+                 BenchRow("  alternating segments: highest", float(alt.max()), "%"),
+                 BenchRow("  alternating segments paired", float(len(alt)), "")]
+    notes = (f"programs/pack.pdl --cycles {CYCLES} in lock-step, built as `vrc run` builds it "
+             f"(with --view 0 for a view), {repeats} repeat(s), rotating order, ratios paired "
+             "per repeat; the view runs in its own process and reads the state the control "
+             "loop publishes in shared memory"
              + ("" if browser is not None else
                 "; no chromium/playwright: no browser case, and the closed tab was never opened"))
     return BenchReport("view", tuple(rows), notes)

@@ -1,18 +1,19 @@
 """The live view of a running control unit: a viser page on 127.0.0.1, served by its own process.
 
-:class:`LiveView` starts the view process (:mod:`controller.view.server`) and feeds it. The
-control loop never calls into the view: a daemon thread of this process wakes at the display rate
-(:data:`DEFAULT_FPS`, at most :data:`MAX_RATE_HZ`, paced by the wall clock whatever the run's
-real-time factor), reads an :class:`ArmSnapshot` of the unit (plain attribute reads: the loop
-replaces its arrays each cycle instead of writing into them) and writes it, a few hundred bytes,
-to the view process's pipe — only when the page would show a change (a joint moved by more than
-:data:`Q_DISPLAY_STEP`, the program's state or line changed; else once per
-:data:`STILL_PERIOD_S` for the clock): a still arm costs the browser nothing. Everything
-else — kinematics for drawing, viser's scene and websockets — runs in the view process, on the
-other core, without this process's GIL. With no browser tab
-connected the thread sleeps: it reads nothing and sends nothing. A slow view process never holds
-up the simulation (a full pipe blocks only the feeding thread, which then samples afresh: frames
-are dropped, never queued); a dead one is reported on stderr and the run goes on.
+:class:`LiveView` starts the view process (:mod:`controller.view.server`). The arm's state goes
+to it through shared memory (:mod:`controller.view.shared`): in a run, the control loop itself
+publishes an :class:`ArmSnapshot` of the unit after a step (:class:`Publisher`, the run's
+``progress`` callback: at most twice per display period of wall time, :data:`DEFAULT_FPS`, at
+most :data:`MAX_RATE_HZ`), and only while a browser tab is connected and only when the page
+would show a change (a joint moved by more than :data:`Q_DISPLAY_STEP`, the program's state or
+line changed; else once per :data:`STILL_PERIOD_S` for the clock). The simulation's process has
+no thread of the view's that takes its interpreter lock, and writes nothing it could wait on:
+the view process samples the block at the display rate on its own core, and a slow one drops
+frames, never holds up the run. With no tab connected nothing is sampled or written. The
+pendant (whose loop waits for its user) has a sampling thread instead (:meth:`LiveView.attach`).
+The pipe to the view process carries the rest — start-up, work cell, pendant console lines one
+way; tab counts and web pendant lines the other — and a dead view process is reported on
+stderr while the run goes on.
 """
 
 from __future__ import annotations
@@ -24,15 +25,14 @@ import subprocess
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from vrc.controller.errors import UsageError
 
-__all__ = ["DEFAULT_FPS", "MAX_RATE_HZ", "Q_DISPLAY_STEP", "ArmSnapshot", "LiveView",
+__all__ = ["DEFAULT_FPS", "MAX_RATE_HZ", "Q_DISPLAY_STEP", "ArmSnapshot", "LiveView", "Publisher",
            "open_server", "snapshot_of", "status_markdown"]
 
 MAX_RATE_HZ = 30.0
@@ -46,7 +46,6 @@ STILL_PERIOD_S = 1.0  # s: a snapshot this often while nothing visible changes (
 SWITCH_INTERVAL_S = 0.001  # in the view process only (see open_server)
 START_TIMEOUT_S = 120.0  # the view process imports viser and Pinocchio: slow on a busy machine
 _PATH_SAMPLES = 120  # points per planned trajectory
-_LOG_BACKLOG = 64  # pendant console lines kept for the view process when it lags
 _SERVER_LOCK = threading.Lock()  # one viser server constructed at a time (see open_server)
 
 
@@ -56,8 +55,8 @@ class ArmSnapshot:
 
     ``q``/``q_ref`` (n,) measured and reference joints [rad]; ``plan`` the queued trajectories
     (objects with ``duration`` and ``sample_many``; in this process only), ``plan_key``
-    identifies them; ``path_q`` (m, n) joint samples of the plan [rad], sent to the view process
-    (with ``plan=()``) only when ``plan_key`` changes; ``base``,
+    identifies them; ``path_q`` (m, n) joint samples of the plan [rad], as the view process
+    reads them (with ``plan=()``); ``base``,
     ``uframe`` ($BASE, $UFRAME in the world) and ``tool`` ($TOOL, flange → TCP) or None for the
     defaults; ``bus_load`` 0..1 of the last cycle; ``outputs`` the set I/O ports.
     """
@@ -169,28 +168,6 @@ def open_server(port: int, title: str):
 
 
 
-_ARRAYS = ("q", "q_ref", "base", "uframe", "tool")
-
-
-def to_wire(snap: ArmSnapshot, path_q: np.ndarray | None) -> ArmSnapshot:
-    """The snapshot as it crosses the pipe: no plan objects, ``path_q`` given, arrays as flat
-    tuples of floats (they pickle about five times faster than numpy arrays)."""
-    flat = {name: None if (v := getattr(snap, name)) is None else tuple(np.ravel(v).tolist())
-            for name in _ARRAYS}
-    return replace(snap, plan=(), path_q=path_q, **flat)
-
-
-def from_wire(snap: ArmSnapshot) -> ArmSnapshot:
-    """The inverse of :func:`to_wire` (arrays back; poses (4, 4))."""
-    arrays = {}
-    for name in _ARRAYS:
-        v = getattr(snap, name)
-        if v is not None:
-            a = np.asarray(v, dtype=float)
-            arrays[name] = a.reshape(4, 4) if name in ("base", "uframe", "tool") else a
-    return replace(snap, **arrays)
-
-
 def robot_source(robot) -> str:
     """What the view process passes to ``load_robot`` to get ``robot`` again: its file's path,
     else its name."""
@@ -211,14 +188,20 @@ def path_joints(plan) -> np.ndarray | None:
 
 
 class LiveView:
-    """The live page of ``robot``, served by a view process; :meth:`attach` feeds it.
+    """The live page of ``robot``, served by a view process, which reads the arm's state from
+    shared memory (:mod:`controller.view.shared`).
+
+    What writes the state there: :meth:`publisher` — a ``progress`` callback for
+    :meth:`ControlUnit.run`, so the control loop publishes at its own pace, on its own thread —
+    or :meth:`attach`, a thread that samples a source at the display rate (the pendant, whose
+    loop waits for its user anyway).
 
     Args:
         robot: :class:`controller.model.Robot` (the view process loads its own copy).
         port: TCP port on 127.0.0.1 (0 = any free one).
         title: page label.
-        rate_hz: frames per second of the page (snapshots sent by the wall clock, and the
-            browser's frame rate); None: :data:`DEFAULT_FPS`; capped at :data:`MAX_RATE_HZ`.
+        rate_hz: frames per second of the page (state published, and the browser's frame
+            rate); None: :data:`DEFAULT_FPS`; capped at :data:`MAX_RATE_HZ`.
         pendant: serve the web pendant (:class:`~controller.view.wire.PendantSetup`); its lines
             arrive in :attr:`commands` (a :class:`~controller.view.web_pendant.CommandQueue`).
 
@@ -229,6 +212,7 @@ class LiveView:
     def __init__(self, robot, port: int = 8080, title: str = "vrc",
                  rate_hz: float | None = None, pendant=None):
         from vrc.controller.view import wire
+        from vrc.controller.view.shared import SharedState
         from vrc.controller.view.web_pendant import CommandQueue
 
         self.robot = robot
@@ -239,35 +223,38 @@ class LiveView:
         self.period = 1.0 / min(float(rate_hz), MAX_RATE_HZ)
         self.rate_hz = 1.0 / self.period
         self.commands = CommandQueue() if pendant is not None else None
-        self.frames = 0  # snapshots sent (for tests and the bench)
+        self.frames = 0  # snapshots published (for tests and the bench)
+        self.offers = 0  # times a snapshot was taken to publish (for tests)
         self.clients = 0  # browser tabs connected, as the view process last said
         self.last: ArmSnapshot | None = None
         self.alive = True
-        self._source: Callable[[], ArmSnapshot | None] | None = None
         self._stop = threading.Event()
-        self._kick = threading.Event()  # something to send: a tab, a console line, the end
         self._watched = threading.Event()  # at least one tab is connected
-        self._held = threading.Event()  # hold(True): send nothing for now
-        self._outbox: deque = deque(maxlen=_LOG_BACKLOG)
+        self._held = False  # hold(True): publish nothing for now
+        self._pipe_lock = threading.Lock()
         self._sent_key: tuple | None = None
         self._shown: tuple | None = None  # (q (n,), status key, wall time) of the last one sent
         self._closing = False
         self._threads: list[threading.Thread] = []
+        try:
+            self.shared = SharedState.create()
+        except OSError as exc:
+            raise UsageError(f"--view: no shared memory for the view: {exc}") from None
         try:
             # a session of its own: Ctrl-C at the terminal is ours to handle; the view process
             # ends when we close its standard input (also when we die)
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "vrc.controller.view.server"], stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE, bufsize=0, start_new_session=True,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                pass_fds=(self.shared.fd,), env={**os.environ, "PYTHONUNBUFFERED": "1"})
         except OSError as exc:
+            self.shared.close()
             raise UsageError(f"--view: cannot start the view process: {exc}") from None
         self._pipe = self._proc.stdin
         first: queue.SimpleQueue = queue.SimpleQueue()
         self._spawn(self._receive, "vrc-view-recv", first)
-        with contextlib.suppress(OSError):  # if it has died already, the answer says so
-            wire.write_message(self._pipe, wire.Start(robot_source(robot), int(port), title,
-                                                      self.rate_hz, pendant))
+        self._send(wire.Start(robot_source(robot), int(port), title, self.rate_hz, pendant,
+                              self.shared.fd))
         try:
             answer = first.get(timeout=START_TIMEOUT_S)
         except queue.Empty:
@@ -283,107 +270,74 @@ class LiveView:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/"
 
+    @property
+    def watched(self) -> bool:
+        """Whether a tab is connected and the view is not held (else nothing is published)."""
+        return self._watched.is_set() and not self._held and self.alive
+
     def _spawn(self, target, name: str, *args) -> None:
         thread = threading.Thread(target=target, name=name, args=args, daemon=True)
         thread.start()
         self._threads.append(thread)
 
-    # -- to the view process --------------------------------------------------------------------
+    # -- the state, through shared memory -------------------------------------------------------
+    def publisher(self, progress: Callable[[float], None] | None = None, unit=None):
+        """A ``progress`` callback for :meth:`ControlUnit.run` that publishes ``unit``'s state
+        (:func:`snapshot_of`) from the control loop itself, then calls ``progress`` (simulated
+        time [s]) if given. See :class:`Publisher`."""
+        return Publisher(self, unit, progress)
+
     def attach(self, source: Callable[[], ArmSnapshot | None]) -> None:
-        """Start feeding ``source()`` to the page on the view's thread (≤ the display rate)."""
-        self._source = source
-        self._spawn(self._feed, "vrc-view-feed")
+        """Publish ``source()`` at the display rate from a thread of ours (while watched)."""
+        self._spawn(self._sampler, "vrc-view-sample", source)
 
-    def hold(self, held: bool) -> None:
-        """Stop (True) or resume (False) sending snapshots; the page keeps the last one."""
-        if held:
-            self._held.set()
-        else:
-            self._held.clear()
-            self._kick.set()
-
-    def show_cell(self, cell) -> None:
-        """Draw a work cell's obstacles and surfaces on the page."""
-        from vrc.controller.view.wire import ShowCell
-
-        self._post(ShowCell(cell))
-
-    def show(self, line: str, reply: str) -> None:
-        """Log a pendant command and its reply on the page's console (any origin)."""
-        from vrc.controller.view.wire import PendantLog
-
-        self._post(PendantLog(line, reply))
-
-    def _post(self, message) -> None:
-        if not self.alive:
-            return
-        self._outbox.append(message)
-        if self._source is None:  # not fed yet: send it now (start-up, on the caller's thread)
-            self._flush()
-        self._kick.set()
-
-    def _flush(self) -> bool:
-        from vrc.controller.view.wire import write_message
-
-        while self._outbox:
-            try:
-                msg = self._outbox.popleft()
-            except IndexError:
-                break
-            if not self._write(write_message, msg):
-                return False
-        return True
-
-    def _write(self, write_message, msg) -> bool:
-        try:
-            write_message(self._pipe, msg)
-            return True
-        except (OSError, ValueError):  # the view process has gone; _receive reports it
-            self.alive = False
-            return False
-
-    def _feed(self) -> None:
-        from vrc.controller.view.wire import write_message
-
+    def _sampler(self, source) -> None:
         next_at = time.perf_counter()
         while not self._stop.is_set() and self.alive:
-            self._kick.clear()
-            sending = self._watched.is_set() and not self._held.is_set()
-            if not sending and not self._outbox:
-                self._kick.wait()  # a closed tab costs nothing: no sampling, no sending
+            if not self._watched.is_set():
+                self._watched_or_stop()
                 next_at = time.perf_counter()
                 continue
-            if not self._flush():
-                return
-            if sending:
-                snap = self._sample()
-                if snap is not None and not self._write(write_message, snap):
-                    return
-                if self._kick.is_set():  # a new tab, a resumed hold: send the next one too
-                    self._shown = None
+            self.offer(source)
             next_at += self.period
             delay = next_at - time.perf_counter()
             if delay < 0:  # fell behind (busy machine): skip frames, never queue them
                 next_at, delay = time.perf_counter(), 0.0
             self._stop.wait(delay)
 
-    def _sample(self) -> ArmSnapshot | None:
+    def _watched_or_stop(self) -> None:
+        while not (self._stop.is_set() or self._watched.wait(0.5)):
+            pass  # a closed tab costs nothing: no sampling
+
+    def offer(self, source: Callable[[], ArmSnapshot | None]) -> bool:
+        """Take ``source()`` and publish it if a tab is watching and the page would show it
+        differently (a joint moved by :data:`Q_DISPLAY_STEP`, the panel changed, or
+        :data:`STILL_PERIOD_S` has passed). Never raises: a unit between states is skipped."""
+        if not self.watched:
+            return False
         try:
-            snap = self._source()
+            self.offers += 1
+            snap = source()
             if snap is None:
-                return None
+                return False
             path = None
             if snap.plan_key != self._sent_key:
                 path = path_joints(snap.plan)
                 self._sent_key = snap.plan_key
             if path is None and not self._visible_change(snap):
-                return None
-            wire_snap = to_wire(snap, path)
-        except Exception:  # the unit may be between states; the next frame will do
-            return None
+                return False
+            self.shared.publish(snap, path)
+        except Exception:  # the unit may be between states; the next offer will do
+            return False
         self.last = snap
         self.frames += 1
-        return wire_snap
+        return True
+
+    def hold(self, held: bool) -> None:
+        """Stop (True) or resume (False) publishing; the page keeps the last state."""
+        self._held = bool(held)
+        if not held:
+            self._shown = None  # the next offer is published
 
     def _visible_change(self, snap: ArmSnapshot) -> bool:
         """Whether the page would show ``snap`` differently from the last snapshot sent (and
@@ -399,6 +353,30 @@ class LiveView:
             return False
         self._shown = (np.array(snap.q, dtype=float), key, now)
         return True
+
+    # -- other messages, through the pipe -------------------------------------------------------
+    def show_cell(self, cell) -> None:
+        """Draw a work cell's obstacles and surfaces on the page."""
+        from vrc.controller.view.wire import ShowCell
+
+        self._send(ShowCell(cell))
+
+    def show(self, line: str, reply: str) -> None:
+        """Log a pendant command and its reply on the page's console (any origin)."""
+        from vrc.controller.view.wire import PendantLog
+
+        self._send(PendantLog(line, reply))
+
+    def _send(self, message) -> None:
+        from vrc.controller.view.wire import write_message
+
+        if not self.alive:
+            return
+        with self._pipe_lock:
+            try:
+                write_message(self._pipe, message)
+            except (OSError, ValueError):  # the view process has gone; _receive reports it
+                self.alive = False
 
     # -- from the view process ------------------------------------------------------------------
     def _receive(self, first: queue.SimpleQueue) -> None:
@@ -416,15 +394,14 @@ class LiveView:
             elif isinstance(msg, wire.Clients):
                 self.clients = msg.count
                 if msg.count > 0:
+                    self._shown = None  # a new tab: the next offer is published
                     self._watched.set()
                 else:
                     self._watched.clear()
-                self._kick.set()
             elif isinstance(msg, wire.PendantLine) and self.commands is not None:
                 self.commands.put(msg.line, Origin.WEB)
         self.alive = False
         self._watched.clear()
-        self._kick.set()
         if not started:
             first.put(None)
         elif not self._closing:
@@ -434,16 +411,17 @@ class LiveView:
                   file=sys.stderr, flush=True)
 
     def close(self) -> None:
-        """Stop feeding and end the view process (idempotent)."""
+        """Stop publishing and end the view process (idempotent)."""
         if self._closing:
             return
         self._closing = True
         self._stop.set()
-        self._kick.set()
+        self._watched.set()  # (wakes a waiting sampler)
         for thread in self._threads:
-            if thread.name == "vrc-view-feed":
+            if thread.name == "vrc-view-sample":
                 thread.join(timeout=2.0)
-        with contextlib.suppress(OSError, ValueError):
+        self.alive = False
+        with self._pipe_lock, contextlib.suppress(OSError, ValueError):
             self._pipe.close()  # end of input: the view process stops its server and exits
         try:
             self._proc.wait(timeout=5.0)
@@ -454,3 +432,60 @@ class LiveView:
             thread.join(timeout=2.0)
         with contextlib.suppress(OSError, ValueError):
             self._proc.stdout.close()
+        self.shared.close()
+
+
+class Publisher:
+    """The control loop's side of the view: called after every step of
+    :meth:`ControlUnit.run` with the simulated time [s] (its ``progress`` callback).
+
+    At most every half display period of wall time, while a tab is watching, it takes
+    :func:`snapshot_of` ``unit`` and publishes it (:meth:`LiveView.offer`: tens of µs, about
+    twenty times a second); otherwise a call costs a clock read. While watched it also keeps the
+    unit's blocks of bus cycles (``unit.max_block_cycles``: the cycles run between two calls)
+    to about half a display period of wall time, from the run's own real-time factor, so that
+    the page moves at the display rate; unwatched, the unit runs its blocks as without a view.
+    Calls ``progress(t)`` first when given.
+    """
+
+    def __init__(self, view: LiveView, unit, progress: Callable[[float], None] | None = None):
+        self.view = view
+        self.unit = unit
+        self.progress = progress
+        self.every = 0.5 * view.period  # s of wall time between two offers
+        self._next = 0.0
+        self._source = (lambda: snapshot_of(unit)) if unit is not None else None
+        self._blocks = None if unit is None else int(getattr(unit, "max_block_cycles", 1))
+        self._mark: tuple[float, float] | None = None  # (wall, simulated) at the last offer
+
+    def __call__(self, sim_t: float) -> None:
+        if self.progress is not None:
+            self.progress(sim_t)
+        now = time.perf_counter()
+        if now < self._next:
+            return
+        self._next = now + self.every
+        view = self.view
+        if not view.watched:
+            if self._mark is not None:  # nobody looks: the unit's own blocks again
+                self._mark = None
+                self._set_blocks(self._blocks)
+            return
+        if self._source is not None:
+            view.offer(self._source)
+        self._adapt(now, sim_t)
+
+    def _adapt(self, now: float, sim_t: float) -> None:
+        mark, self._mark = self._mark, (now, sim_t)
+        if mark is None or self._blocks is None or now <= mark[0] or sim_t <= mark[1]:
+            return
+        rtf = (sim_t - mark[1]) / (now - mark[0])
+        cycle_s = float(getattr(self.unit, "cycle_s", 0.0)) or 1.0
+        # a block's wall time: cycles · cycle_s / rtf ≤ self.every
+        cycles = int(self.every * rtf / cycle_s)
+        floor = int(getattr(self.unit, "cycles_per_tick", 1))
+        self._set_blocks(min(max(cycles, floor, 1), self._blocks))
+
+    def _set_blocks(self, cycles: int | None) -> None:
+        if cycles is not None and self.unit is not None:
+            self.unit.max_block_cycles = cycles

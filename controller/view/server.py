@@ -1,11 +1,11 @@
 """The view process: ``python -m vrc.controller.view.server``, started by
 :class:`controller.view.live.LiveView`.
 
-It loads the robot model itself, serves the viser page, and draws the latest
-:class:`~controller.view.live.ArmSnapshot` that the simulation sent (standard input; see
-:mod:`controller.view.wire`) at the display rate (≤ 30 Hz): link frames by its own forward
-kinematics, the planned path from its joint samples, the TCP trace, the status panel. Frames that
-arrive faster than that are dropped (only the newest is kept). With a web pendant its buttons
+It loads the robot model itself, serves the viser page, and while a tab is connected samples the
+arm's state that the simulation publishes in shared memory (:mod:`controller.view.shared`) at
+the display rate (≤ 30 Hz) and draws what is new: link frames by its own forward kinematics,
+the planned path from its joint samples, the TCP trace, the status panel. Work cells and pendant
+console lines come over standard input (:mod:`controller.view.wire`). With a web pendant its buttons
 send command lines back on standard output, for the simulation's pendant loop. It tells the
 simulation how many tabs are connected (none: the simulation sends nothing). It ends, quietly,
 when its standard input closes.
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import pickle
 import signal
 import sys
 import threading
@@ -27,6 +28,7 @@ from vrc.controller.view import live, wire
 from vrc.controller.view.live import ArmSnapshot, status_markdown
 from vrc.controller.view.pacing import pacing_html
 from vrc.controller.view.scene import ArmScene
+from vrc.controller.view.shared import TornRead
 
 __all__ = ["ViewServer", "main"]
 
@@ -86,10 +88,13 @@ class ViewServer:
         # the browser draws at most at the display rate too (see controller.view.pacing)
         self.pacing = self.server.gui.add_html(pacing_html(1.0 / self.period))
         self._lock = threading.Lock()
-        self._fresh = threading.Event()
+        self._fresh = threading.Event()  # a new tab: draw the newest state at once
         self._stop = threading.Event()
-        self._latest: ArmSnapshot | None = None
-        self._path: tuple[tuple, np.ndarray | None] | None = None  # (plan key, joints (m, n))
+        self.shared = None
+        if start.shared_fd is not None:
+            from vrc.controller.view.shared import SharedState
+
+            self.shared = SharedState.open(start.shared_fd)
         self._clients = 0
         self._warned = False
         self.server.on_client_connect(lambda _c: self._count(+1))
@@ -114,42 +119,42 @@ class ViewServer:
             msg = wire.read_message(stream)
             if msg is None:
                 break
-            if isinstance(msg, ArmSnapshot):
-                msg = live.from_wire(msg)
-                with self._lock:
-                    if msg.path_q is not None or self._path is None \
-                            or msg.plan_key != self._path[0]:
-                        self._path = (msg.plan_key, msg.path_q)
-                    self._latest = msg
-                self._fresh.set()
-            elif isinstance(msg, wire.ShowCell):
+            if isinstance(msg, wire.ShowCell):
                 self.scene.show_cell(msg.cell)
             elif isinstance(msg, wire.PendantLog) and self.web is not None:
                 self.web.show(msg.line, msg.reply)
         self._stop.set()
         self._fresh.set()
 
+    def sample(self) -> ArmSnapshot | None:
+        """The state the simulation published since the last sample (None: nothing new, or
+        no consistent copy this time)."""
+        if self.shared is None:
+            return None
+        try:
+            return self.shared.read()
+        except (TornRead, ValueError, EOFError, pickle.UnpicklingError):
+            return None
+
     # -- drawing ----------------------------------------------------------------------------
     def draw_loop(self) -> None:
-        """Draw the newest snapshot at most once per display period until :meth:`feed` ends.
-        The period stretches while drawing takes more than :data:`MAX_DUTY` of a core."""
+        """While a tab is connected, sample the shared state once per display period and draw
+        what is new, until :meth:`feed` ends. The period stretches while drawing takes more
+        than :data:`MAX_DUTY` of a core."""
         period = self.period
         cpu0, wall0 = time.thread_time(), time.perf_counter()
         while not self._stop.is_set():
-            self._fresh.wait()
-            if self._stop.is_set():
-                break
-            self._fresh.clear()
             t0 = time.perf_counter()
-            with self._lock:
-                snap, path = self._latest, self._path
-            if snap is not None:
-                try:
-                    self.render(snap, path)
-                except Exception as exc:  # a bad frame must not end the view; say it once
-                    if not self._warned:
-                        self._warned = True
-                        print(f"view: a frame could not be drawn: {exc}", file=sys.stderr)
+            if self._clients > 0 or self._fresh.is_set():
+                self._fresh.clear()
+                snap = self.sample()
+                if snap is not None:
+                    try:
+                        self.render(snap, (snap.plan_key, snap.path_q))
+                    except Exception as exc:  # a bad frame must not end the view; say it once
+                        if not self._warned:
+                            self._warned = True
+                            print(f"view: a frame could not be drawn: {exc}", file=sys.stderr)
             now = time.perf_counter()
             if now - wall0 >= 1.0:
                 share = (time.thread_time() - cpu0) / (now - wall0)
@@ -191,6 +196,8 @@ class ViewServer:
             drawer.join(timeout=2.0)
         with contextlib.suppress(Exception):
             self.server.stop()
+        if self.shared is not None:
+            self.shared.close()
 
 
 def main() -> int:

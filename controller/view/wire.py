@@ -2,10 +2,11 @@
 
 The live view runs in a process of its own (:mod:`controller.view.server`) so that its work —
 kinematics for drawing, viser's scene and websocket traffic — runs on another core than the
-lock-step simulation and never takes the simulation's GIL. The two talk over the view process's
-standard input (simulation → view) and standard output (view → simulation): each message is a
-4-byte big-endian length and a pickle of one of the frozen records below (or an
-:class:`~controller.view.live.ArmSnapshot`). Both ends are our own code on private pipes.
+lock-step simulation and never takes the simulation's GIL. The arm's state crosses in shared
+memory (:mod:`controller.view.shared`); everything else over the view process's standard input
+(simulation → view) and standard output (view → simulation): each message is a 4-byte
+big-endian length and a pickle of one of the frozen records below. Both ends are our own code on
+private pipes.
 """
 
 from __future__ import annotations
@@ -32,13 +33,16 @@ class PendantSetup:
 @dataclass(frozen=True)
 class Start:
     """First message to the view process. ``robot``: built-in name or robot file path;
-    ``port``: TCP port on 127.0.0.1 (0 = any free one); ``rate_hz``: display rate (≤ 30)."""
+    ``port``: TCP port on 127.0.0.1 (0 = any free one); ``rate_hz``: display rate (≤ 30);
+    ``shared_fd``: the inherited descriptor of the arm's state block
+    (:mod:`controller.view.shared`), None: none (the state is never drawn)."""
 
     robot: str
     port: int
     title: str
     rate_hz: float = 30.0
     pendant: PendantSetup | None = None
+    shared_fd: int | None = None
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@ status panel, the frames) for a given controller state or trace row; the served 
 
 The live page is drawn by :class:`controller.view.server.ViewServer` (in the view process in a
 run); here it runs in the test's process, fed the snapshots as they cross the pipe
-(:func:`controller.view.live.to_wire`)."""
+(through :mod:`controller.view.shared`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from vrc.controller.model.euler import pose_from_pdl
 pytest.importorskip("viser")
 
 from vrc.controller.view import wire
-from vrc.controller.view.live import ArmSnapshot, from_wire, path_joints, snapshot_of, to_wire
+from vrc.controller.view.live import ArmSnapshot, path_joints, snapshot_of
 from vrc.controller.view.server import ViewServer, _Outlet
 
 
@@ -31,6 +31,22 @@ def _pose(handle) -> np.ndarray:
     t[:3, :3] = pin.Quaternion(w, x, y, z).toRotationMatrix()
     t[:3, 3] = np.asarray(handle.position, dtype=float)
     return t
+
+
+def _through_shared(snap: ArmSnapshot, path=None) -> ArmSnapshot:
+    """``snap`` as the view process reads it from the shared state block."""
+    import os
+
+    from vrc.controller.view.shared import SharedState
+
+    writer = SharedState.create()
+    reader = SharedState.open(os.dup(writer.fd))
+    try:
+        writer.publish(snap, path)
+        return reader.read()
+    finally:
+        reader.close()
+        writer.close()
 
 
 def _view_server(robot: str = "puma560") -> ViewServer:
@@ -56,7 +72,7 @@ def test_render_sends_the_measured_arm_frames_and_status(view):
     snap = ArmSnapshot(t=1.25, q=q, q_ref=q_ref, state="RUNNING", program="pack", line=9,
                        override=40.0, bus_load=0.495, base=base, uframe=uframe, tool=tool,
                        outputs={"$DOUT[1]": True})
-    view.render(from_wire(to_wire(snap, None)))  # as it arrives in the view process
+    view.render(_through_shared(snap))  # as the view process reads it
     scene = view.scene
     assert np.abs(_pose(scene.base) - base).max() < 1e-9
     assert np.abs(_pose(scene.uframe) - uframe).max() < 1e-9
@@ -98,7 +114,7 @@ def test_snapshot_of_a_unit_carries_its_plan_and_frames():
         assert len(snap.plan) == 1
         view = _view_server()
         try:
-            points = view.path_points(from_wire(to_wire(snap, path_joints(snap.plan))).path_q)
+            points = view.path_points(_through_shared(snap, path_joints(snap.plan)).path_q)
             np.testing.assert_allclose(points[0], unit.robot.fk(unit.q)[:3, 3], atol=1e-9)
             np.testing.assert_allclose(points[-1], unit.robot.fk(target)[:3, 3], atol=1e-9)
         finally:

@@ -26,7 +26,8 @@ from vrc.controller.model import load_robot
 viser = pytest.importorskip("viser")
 
 from vrc.controller.view import live, wire  # noqa: E402
-from vrc.controller.view.live import ArmSnapshot, LiveView, from_wire, to_wire  # noqa: E402
+from vrc.controller.view.live import ArmSnapshot, LiveView  # noqa: E402
+from vrc.controller.view.shared import SharedState  # noqa: E402
 
 TIMEOUT_S = 60.0
 
@@ -131,20 +132,41 @@ def test_only_what_the_page_would_show_differently_is_sent(robot, monkeypatch):
         view.close()
 
 
-def test_a_snapshot_crosses_the_pipe_unchanged():
+def test_a_snapshot_crosses_shared_memory_unchanged():
+    import os
+
     base = np.arange(16, dtype=float).reshape(4, 4)
     q = np.array([0.1, -0.2, 0.3])
     snap = ArmSnapshot(t=2.0, q=q, q_ref=q + 0.01, state="HELD", program="p", line=7,
-                       base=base, plan=(object(),), plan_key=(1,), outputs={"$DOUT[2]": True})
-    path = np.zeros((5, 3))
-    back = from_wire(pickle.loads(pickle.dumps(to_wire(snap, path))))
-    assert (back.plan == () and back.plan_key == (1,) and back.path_q is path) or \
-        np.array_equal(back.path_q, path)
-    np.testing.assert_array_equal(back.q, q)
-    np.testing.assert_array_equal(back.q_ref, q + 0.01)
-    np.testing.assert_array_equal(back.base, base)
-    assert back.uframe is None and back.tool is None
-    assert (back.state, back.line, back.outputs) == ("HELD", 7, {"$DOUT[2]": True})
+                       base=base, plan=(object(),), plan_key=(1,), outputs={"$DOUT[2]": True},
+                       bus_load=0.25, override=30.0, fault="f", note="n")
+    path = np.arange(15, dtype=float).reshape(5, 3)
+    writer = SharedState.create()
+    reader = SharedState.open(os.dup(writer.fd))  # as the view process maps it
+    try:
+        assert reader.read() is None  # nothing published yet
+        writer.publish(snap, path)
+        back = reader.read()
+        assert reader.read() is None  # nothing new since
+        assert back.plan == () and back.plan_key == (1,)
+        np.testing.assert_array_equal(back.path_q, path)
+        np.testing.assert_array_equal(back.q, q)
+        np.testing.assert_array_equal(back.q_ref, q + 0.01)
+        np.testing.assert_array_equal(back.base, base)
+        assert back.uframe is None and back.tool is None
+        assert (back.t, back.state, back.program, back.line, back.outputs, back.bus_load,
+                back.override, back.fault, back.note) == \
+            (2.0, "HELD", "p", 7, {"$DOUT[2]": True}, 0.25, 30.0, "f", "n")
+        # the same plan again: its samples stay with it; a new plan without samples has none
+        writer.publish(ArmSnapshot(t=2.5, q=q + 1, plan_key=(1,)))
+        again = reader.read()
+        np.testing.assert_array_equal(again.path_q, path)
+        assert again.q_ref is None and again.bus_load is None and again.state == ""
+        writer.publish(ArmSnapshot(t=3.0, q=q, plan_key=(2,)))
+        assert reader.read().path_q is None
+    finally:
+        reader.close()
+        writer.close()
 
 
 def test_a_work_cell_crosses_the_pipe_and_is_drawn(robot, tmp_path):
@@ -173,8 +195,8 @@ def test_a_dead_view_process_is_reported_and_the_caller_goes_on(robot, capfd):
         view._proc.kill()
         _until(lambda: not view.alive, "the feed to notice")
         view.show("status", "ok")  # the pendant's console: dropped, no error
-        view._watched.set()  # even as if a tab were connected: nothing is written
-        view._kick.set()
+        view._watched.set()  # even as if a tab were connected: nothing is published
+        assert not view.offer(_Source(robot))
     finally:
         view.close()
     err = capfd.readouterr().err
