@@ -233,7 +233,6 @@ def _build(args: argparse.Namespace):
             else None)
     if view is not None:
         unit.skip_quiet_cycles = False  # the view shows every cycle (ideal fidelity skips some)
-        unit.max_block_cycles = unit.cycles_per_tick  # and reads the unit between blocks
     return unit, view, program, trace, scratch
 
 
@@ -242,7 +241,8 @@ def _run(args: argparse.Namespace, unit, view, program: Path, trace: Path | None
     """Run the built unit; plot, print the summary; the exit code."""
     progress = _Progress(args.until)
     try:
-        summary = unit.run(progress)
+        # the control loop publishes its state for the view (and sizes its blocks of cycles)
+        summary = unit.run(progress if view is None else view.publisher(progress, unit))
     finally:
         progress.close()
         if view is not None:

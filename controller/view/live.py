@@ -201,7 +201,9 @@ class LiveView:
         port: TCP port on 127.0.0.1 (0 = any free one).
         title: page label.
         rate_hz: frames per second of the page (state published, and the browser's frame
-            rate); None: :data:`DEFAULT_FPS`; capped at :data:`MAX_RATE_HZ`.
+            rate); None: :data:`DEFAULT_FPS`, and the browser's frames at most
+            :data:`~controller.view.pacing.SOFTWARE_FPS` under a software renderer; capped at
+            :data:`MAX_RATE_HZ`.
         pendant: serve the web pendant (:class:`~controller.view.wire.PendantSetup`); its lines
             arrive in :attr:`commands` (a :class:`~controller.view.web_pendant.CommandQueue`).
 
@@ -215,7 +217,12 @@ class LiveView:
         from vrc.controller.view.shared import SharedState
         from vrc.controller.view.web_pendant import CommandQueue
 
+        from vrc.controller.view.pacing import SOFTWARE_FPS
+
         self.robot = robot
+        # the default rate drops under a software renderer (controller.view.pacing); a rate
+        # the user gave is kept everywhere
+        software = SOFTWARE_FPS if rate_hz is None else None
         if rate_hz is None:
             rate_hz = DEFAULT_FPS
         if not float(rate_hz) > 0.0:
@@ -231,6 +238,8 @@ class LiveView:
         self._stop = threading.Event()
         self._watched = threading.Event()  # at least one tab is connected
         self._held = False  # hold(True): publish nothing for now
+        self._sampling = True  # False: the attach() thread ends (a publisher took over)
+        self._writer = threading.Lock()  # the shared block has one writer at a time
         self._pipe_lock = threading.Lock()
         self._sent_key: tuple | None = None
         self._shown: tuple | None = None  # (q (n,), status key, wall time) of the last one sent
@@ -254,7 +263,7 @@ class LiveView:
         first: queue.SimpleQueue = queue.SimpleQueue()
         self._spawn(self._receive, "vrc-view-recv", first)
         self._send(wire.Start(robot_source(robot), int(port), title, self.rate_hz, pendant,
-                              self.shared.fd))
+                              self.shared.fd, software))
         try:
             answer = first.get(timeout=START_TIMEOUT_S)
         except queue.Empty:
@@ -284,7 +293,9 @@ class LiveView:
     def publisher(self, progress: Callable[[float], None] | None = None, unit=None):
         """A ``progress`` callback for :meth:`ControlUnit.run` that publishes ``unit``'s state
         (:func:`snapshot_of`) from the control loop itself, then calls ``progress`` (simulated
-        time [s]) if given. See :class:`Publisher`."""
+        time [s]) if given. See :class:`Publisher`. A sampling thread (:meth:`attach`) ends:
+        the control loop takes over."""
+        self._sampling = False
         return Publisher(self, unit, progress)
 
     def attach(self, source: Callable[[], ArmSnapshot | None]) -> None:
@@ -293,12 +304,12 @@ class LiveView:
 
     def _sampler(self, source) -> None:
         next_at = time.perf_counter()
-        while not self._stop.is_set() and self.alive:
+        while not self._stop.is_set() and self.alive and self._sampling:
             if not self._watched.is_set():
                 self._watched_or_stop()
                 next_at = time.perf_counter()
                 continue
-            self.offer(source)
+            self.offer(source, _sampler=True)
             next_at += self.period
             delay = next_at - time.perf_counter()
             if delay < 0:  # fell behind (busy machine): skip frames, never queue them
@@ -306,32 +317,35 @@ class LiveView:
             self._stop.wait(delay)
 
     def _watched_or_stop(self) -> None:
-        while not (self._stop.is_set() or self._watched.wait(0.5)):
+        while self._sampling and not (self._stop.is_set() or self._watched.wait(0.5)):
             pass  # a closed tab costs nothing: no sampling
 
-    def offer(self, source: Callable[[], ArmSnapshot | None]) -> bool:
+    def offer(self, source: Callable[[], ArmSnapshot | None], _sampler: bool = False) -> bool:
         """Take ``source()`` and publish it if a tab is watching and the page would show it
         differently (a joint moved by :data:`Q_DISPLAY_STEP`, the panel changed, or
         :data:`STILL_PERIOD_S` has passed). Never raises: a unit between states is skipped."""
         if not self.watched:
             return False
-        try:
-            self.offers += 1
-            snap = source()
-            if snap is None:
+        with self._writer:  # one writer at a time (a sampler hands over to a publisher)
+            if _sampler and not self._sampling:
                 return False
-            path = None
-            if snap.plan_key != self._sent_key:
-                path = path_joints(snap.plan)
-                self._sent_key = snap.plan_key
-            if path is None and not self._visible_change(snap):
+            try:
+                self.offers += 1
+                snap = source()
+                if snap is None:
+                    return False
+                path = None
+                if snap.plan_key != self._sent_key:
+                    path = path_joints(snap.plan)
+                    self._sent_key = snap.plan_key
+                if path is None and not self._visible_change(snap):
+                    return False
+                self.shared.publish(snap, path)
+            except Exception:  # the unit may be between states; the next offer will do
                 return False
-            self.shared.publish(snap, path)
-        except Exception:  # the unit may be between states; the next offer will do
-            return False
-        self.last = snap
-        self.frames += 1
-        return True
+            self.last = snap
+            self.frames += 1
+            return True
 
     def hold(self, held: bool) -> None:
         """Stop (True) or resume (False) publishing; the page keeps the last state."""

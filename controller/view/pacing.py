@@ -12,25 +12,34 @@ own and may reach its parent), replaces the page's ``requestAnimationFrame`` by 
 the callbacks requested since the last frame together, at most once per ``1 / fps`` s, on the
 browser's next real animation frame. Everything that animates (three.js through React Three
 Fiber, camera damping) goes through it; nothing else in the client changes.
+
+Under a software renderer (as :mod:`controller.view.client`'s script found it:
+``window.__vrcClient.software``) the page draws at ``software_fps`` instead — by default
+:data:`SOFTWARE_FPS`, half the view's default rate: each frame there is rasterized on the CPU
+(measured here: the GPU process's CPU halves, about 0.45 → 0.25 cores with the arm moving), and
+the arm is still followed by eye. ``window.__vrcPacing`` tells the rate in force (``fps``) and
+the one asked for (``asked``), for tests.
 """
 
 from __future__ import annotations
 
 import html
 
-__all__ = ["MAX_FPS", "MIN_FPS", "pacing_html"]
+__all__ = ["MAX_FPS", "MIN_FPS", "SOFTWARE_FPS", "pacing_html"]
 
 MIN_FPS = 0.5
 MAX_FPS = 60.0  # a browser's usual refresh rate: no pacing at all
+SOFTWARE_FPS = 5.0  # frames per second by default where WebGL is rasterized on the CPU
 
 # Runs in the iframe; ``P`` is the page's window. Installed once per page; a later frame of the
 # same page (viser re-mounts GUI elements) only changes the rate.
 _SCRIPT = """
 (function () {
-  var P = window.parent, fps = %(fps)r;
-  if (P.__vrcPacing) { P.__vrcPacing.fps = fps; return; }
+  var P = window.parent, asked = %(fps)r, soft = %(soft)r;
+  var fps = (P.__vrcClient && P.__vrcClient.software) ? Math.min(asked, soft) : asked;
+  if (P.__vrcPacing) { P.__vrcPacing.fps = fps; P.__vrcPacing.asked = asked; return; }
   var raf = P.requestAnimationFrame.bind(P);
-  var state = {fps: fps, frames: 0}, queue = new Map(), next = 1, pending = false, last = -1e9;
+  var state = {fps: fps, asked: asked, frames: 0}, queue = new Map(), next = 1, pending = false, last = -1e9;
   function run(ts) {
     var q = queue;
     queue = new Map();
@@ -55,10 +64,12 @@ _SCRIPT = """
 """
 
 
-def pacing_html(fps: float) -> str:
-    """The HTML of a viser GUI element that paces the page at ``fps`` frames per second
-    (clamped to [:data:`MIN_FPS`, :data:`MAX_FPS`])."""
+def pacing_html(fps: float, software_fps: float | None = None) -> str:
+    """The HTML of a viser GUI element that paces the page at ``fps`` frames per second, at
+    most ``software_fps`` under a software renderer (None: no lower rate there); both clamped
+    to [:data:`MIN_FPS`, :data:`MAX_FPS`]."""
     fps = min(max(float(fps), MIN_FPS), MAX_FPS)
-    doc = f"<script>{_SCRIPT % {'fps': fps}}</script>"
+    soft = fps if software_fps is None else min(max(float(software_fps), MIN_FPS), MAX_FPS)
+    doc = f"<script>{_SCRIPT % {'fps': fps, 'soft': soft}}</script>"
     return (f'<iframe title="frame pacing" srcdoc="{html.escape(doc, quote=True)}" '
             'style="display:none" aria-hidden="true"></iframe>')

@@ -86,7 +86,8 @@ class ViewServer:
                                   start.pendant.inputs)
         self.period = 1.0 / min(float(start.rate_hz), live.MAX_RATE_HZ)
         # the browser draws at most at the display rate too (see controller.view.pacing)
-        self.pacing = self.server.gui.add_html(pacing_html(1.0 / self.period))
+        self.pacing = self.server.gui.add_html(pacing_html(1.0 / self.period,
+                                                           start.software_rate_hz))
         self._lock = threading.Lock()
         self._fresh = threading.Event()  # a new tab: draw the newest state at once
         self._stop = threading.Event()

@@ -34,7 +34,8 @@ class PendantSetup:
 class Start:
     """First message to the view process. ``robot``: built-in name or robot file path;
     ``port``: TCP port on 127.0.0.1 (0 = any free one); ``rate_hz``: display rate (≤ 30);
-    ``shared_fd``: the inherited descriptor of the arm's state block
+    ``software_rate_hz``: the browser's frame rate under a software renderer (None: as
+    ``rate_hz``); ``shared_fd``: the inherited descriptor of the arm's state block
     (:mod:`controller.view.shared`), None: none (the state is never drawn)."""
 
     robot: str
@@ -43,6 +44,7 @@ class Start:
     rate_hz: float = 30.0
     pendant: PendantSetup | None = None
     shared_fd: int | None = None
+    software_rate_hz: float | None = None
 
 
 @dataclass(frozen=True)

@@ -228,12 +228,15 @@ def test_the_page_paces_its_frames_at_the_display_rate():
         assert doc.startswith("<script>") and doc.endswith("</script>")
         return doc
 
-    assert "fps = 12.5;" in script(12.5)
-    assert f"fps = {MAX_FPS!r};" in script(1000.0)  # clamped
-    assert f"fps = {MIN_FPS!r};" in script(0.0)
+    assert "asked = 12.5, soft = 12.5;" in script(12.5)
+    # under a software renderer at most the lower rate; never above the one asked for
+    assert "asked = 10.0, soft = 5.0;" in script(0.0, pacing_html(10.0, 5.0))
+    assert "asked = 4.0, soft = 5.0;" in script(0.0, pacing_html(4.0, 5.0))
+    assert f"asked = {MAX_FPS!r}," in script(1000.0)  # clamped
+    assert f"asked = {MIN_FPS!r}," in script(0.0)
     # the view process puts it on every page, at the display rate it was started with
     v = ViewServer(wire.Start("puma560", 0, "test", rate_hz=7.0), _Outlet(io.BytesIO()))
     try:
-        assert "fps = 7.0;" in script(0.0, v.pacing.content)
+        assert "asked = 7.0, soft = 7.0;" in script(0.0, v.pacing.content)
     finally:
         v.close()

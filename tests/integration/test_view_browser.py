@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 from vrc.controller.view.client import SOFTWARE_DPR
 from vrc.controller.view.live import DEFAULT_FPS
+from vrc.controller.view.pacing import SOFTWARE_FPS
 
 from tests.integration.conftest import PROGRAMS
 
@@ -163,11 +164,13 @@ def test_run_view_follows_the_arm(browser, tmp_path):
         moved = _wait(page, lambda: (lambda j: j if j is not None and
                                      np.abs(j - first).max() > 1.0 else None)(_joints(page)),
                       120, "the joint values to change")
-        # the page's animation frames come no faster than the display rate (browser's clock)
-        assert page.evaluate("window.__vrcPacing && window.__vrcPacing.fps") == DEFAULT_FPS
+        # the page's animation frames come no faster than the display rate (browser's clock),
+        # which under this software renderer is the lower SOFTWARE_FPS by default
+        pacing = page.evaluate("window.__vrcPacing")
+        assert (pacing["fps"], pacing["asked"]) == (SOFTWARE_FPS, DEFAULT_FPS)
         stamps = page.evaluate(FRAME_STAMPS)
         assert len(stamps) == 6
-        assert min(np.diff(stamps)) >= 0.8 * 1000.0 / DEFAULT_FPS, stamps
+        assert min(np.diff(stamps)) >= 0.8 * 1000.0 / SOFTWARE_FPS, stamps
         text = page.evaluate("document.body.innerText")
         assert "program pack" in text and "RUNNING" in text
         assert re.search(r"line \d+", text)
@@ -197,6 +200,7 @@ def test_web_pendant_button_jogs_the_arm(browser, tmp_path):
         assert canvas["antialias"] is True and canvas["samples"] > 0
         assert canvas["width"] >= 0.75 * canvas["css"]  # viser's own (adaptive) pixel ratio
         assert "fixedDpr" not in page.url
+        assert page.evaluate("window.__vrcPacing.fps") == DEFAULT_FPS  # (a GPU: the full rate)
         before = _wait(page, lambda: _joints(page), 60, "the joint table")
         plus = page.locator("xpath=//label[normalize-space()='J1']/../../following-sibling::div"
                             "//button[normalize-space()='+']")
