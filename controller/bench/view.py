@@ -1,37 +1,40 @@
 """`vrc bench view`: does the 3-D view slow the lock-step run?
 
-``programs/pack.pdl`` (with its .var and .io.toml, as `vrc run` finds them) runs in lock-step for
-:data:`CYCLES` cycles, as fast as it can, three ways per repeat: without a view; with the view
-served whose only tab was opened and closed again before the run (a closed tab); and with the
-view open and rendering in headless Chromium (Playwright driving the system browser, software
-WebGL, when both are installed). The view is opened exactly as `vrc run --view` opens it
-(:func:`controller.commands.run._open_view`: a view process fed by a thread of this one). The
-order of the three rotates from repeat to repeat and each repeat's slowdowns are taken against
-that repeat's own run without a view (paired); the figures are medians over the repeats.
+``programs/pack.pdl`` (with its .var and .io.toml) runs in lock-step, as fast as it can, built
+and run exactly as `vrc run PROGRAM --cycles N [--view 0]` builds and runs it
+(:func:`controller.commands.run._build`; the view's publisher as the run's progress callback,
+as :func:`controller.commands.run._run` passes it): whatever `vrc run --view` changes in the
+unit, the bench measures too.
 
-Before each run with a browser the bench waits until the browser is quiet
-(:func:`_browser_quiet`): a page just loaded goes on compiling shaders and drawing for 2 to 20 s
-at up to 1.5 cores on this machine, and that start-up is not the cost of a connected view.
+**Paired runs** (:data:`CYCLES` cycles each), three ways per repeat: without a view; with the
+view served whose only tab was opened and closed again before the run (a closed tab); and with
+the view open and rendering in headless Chromium (Playwright driving the system browser,
+software WebGL, when both are installed). The order rotates from repeat to repeat and each
+repeat's ratios are taken against that repeat's own run without a view. Before each run with a
+browser the bench waits until the browser is quiet (:func:`_browser_quiet`): a page just loaded
+goes on compiling shaders and drawing for 2 to 20 s, which is not the cost of a connected view.
 
-Then one long run (:data:`ALT_CYCLES` cycles) with the page open switches the view's updates on
-and off every :data:`SEGMENT_S` of wall time and compares the real-time factor of each updated
-segment with its two neighbours': on a shared machine whose load drifts by tens of per cent
-within a minute, whole runs seconds apart differ by more than any view could cost, and this
-within-run comparison is the figure to trust.
+**The alternating run** (about :data:`ALT_WALL_S` of wall time) keeps the page open and switches
+the view's updates on and off every :data:`SEGMENT_S` of wall time (:meth:`LiveView.hold`;
+held, the page stands still and draws nothing, and the unit runs as without a view), and
+compares each updated segment with its two held neighbours. On a shared machine whose load
+drifts by tens of per cent within a minute, whole runs seconds apart differ by more than any
+view could cost (real-time factors of the same run from 10 to 22 were seen here at a load of
+6); this within-run comparison is the figure to trust for the issue's target.
 
-Real-time factor = simulated s / wall s of ``ControlUnit.run``. On a shared machine the wall
-clock mostly measures what share of the cores the scheduler gave the run (other users, and the
-browser's software rasterizer, which competes like any other program), so the control loop's own
-thread CPU per simulated second is compared too: it grows only if the view makes the simulation
-do more work (interpreter lock, caches). Also reported: the CPU of this process's other threads
-(the view's feeding thread) and of the view process, relative to the control loop's thread.
-The browser's own CPU (every Chromium process of the bench, in cores) is reported per run, and
-the renderer alone is measured without a run: the page open for :data:`RENDER_S` with the arm
-standing still, then with it moving (a joint sweep fed at the display rate), so that what the
-browser needs to draw the page is known apart from the simulation.
+Real-time factor (RTF) = simulated s / wall s of ``ControlUnit.run``. On a shared machine the
+wall clock mostly measures what share of the cores the scheduler gave the run (other users, and
+the browser's software rasterizer, which competes like any other program), so the control
+loop's own thread CPU per simulated second is compared too (the loop's thread clock): it grows
+only if the view makes the simulation do more work (interpreter lock, smaller blocks of cycles,
+caches). Also reported: the CPU of every thread of this process by name
+(``/proc/self/task/*/stat``), of the view process, and of the browser by process kind
+(renderer: the page's scripts and layout; GPU process: the software rasterizer), the page's
+animation frames per second, and the browser alone without a run (the page open for
+:data:`RENDER_S` with the arm still, then moving). The load average is logged with every run.
 ``VRC_BENCH_VIEW_REPEATS`` sets the number of repeats (default 5; ``--quick``: 1),
-``VRC_BENCH_VIEW_FPS`` the view's frame rate (default: the view's own default). Each run is
-logged on stderr.
+``VRC_BENCH_VIEW_FPS`` the view's frame rate (default: the view's own default; a given rate is
+used by a software renderer too). Each run is logged on stderr.
 """
 
 from __future__ import annotations
@@ -48,9 +51,9 @@ from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
 CYCLES = 4  # pack cycles per run (3.3 s simulated each)
 MODES = ("none", "closed", "browser")
-# pack cycles of the alternating run: ≈ 33 s of wall time at a real-time factor of 4, about seven
-# updated segments between two held ones (12 cycles gave one or two)
-ALT_CYCLES = 40
+ALT_WALL_S = 50.0  # s of wall time the alternating run aims at (about twelve updated segments)
+PACK_CYCLE_S = 3.3  # s simulated per pack cycle
+ALT_MIN_CYCLES, ALT_MAX_CYCLES = 20, 400
 SEGMENT_S = 2.0  # s of wall time per segment of the alternating run
 SEGMENT_SKIP_S = 0.5  # s at the start of a segment left out (the browser settles 0.25 s)
 SETTLE_S = 2.0  # s of wall time between opening the page (or the last run) and the run
@@ -123,6 +126,16 @@ def _threads(pid: int) -> dict[str, float]:
             fields = text.rsplit(")", 1)[1].split()
             out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
     return out
+
+
+def _page_frames(page) -> float:
+    """Animation frames the page has drawn so far (controller.view.pacing counts them)."""
+    if page is None:
+        return 0.0
+    try:
+        return float(page.evaluate("window.__vrcPacing ? window.__vrcPacing.frames : 0"))
+    except Exception:  # the page is gone
+        return 0.0
 
 
 def _browser_kinds(pids: list[int]) -> dict[str, float]:
@@ -211,6 +224,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
         pids = _browser_pids() if browser is not None else []
         kinds0 = _browser_kinds(pids)
         threads0 = _threads(os.getpid())
+        drawn0 = _page_frames(page)
         t0, main0, proc0 = time.perf_counter(), time.thread_time(), time.process_time()
         summary = _run_unit(unit, view)
         wall = time.perf_counter() - t0
@@ -220,6 +234,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
         view_cpu = (_proc_cpu(view._proc.pid) - view_cpu0) if view is not None else 0.0
         frames = (view.frames - frames0) if view is not None else 0
         kinds = {k: (v - kinds0[k]) / wall for k, v in _browser_kinds(pids).items()}
+        drawn = (_page_frames(page) - drawn0) / wall
     finally:
         if page is not None:
             page.close()
@@ -230,22 +245,26 @@ def _run_once(program: Path, mode: str, browser) -> dict:
     return {"rtf": summary.simulated_s / wall, "frames": frames, "feed": 100 * others / main,
             "view": 100 * view_cpu / main, "load": load, "load_after": os.getloadavg()[0],
             "cpu": main / summary.simulated_s, "browser": sum(kinds.values()), "kinds": kinds,
-            "quiet": quiet, "wall": wall,
+            "quiet": quiet, "wall": wall, "page_fps": drawn,
             "threads": {k: v for k, v in busy.items() if v > 0.005}}
 
 
-def _alternating(program: Path, browser) -> list[float]:
+def _alternating(program: Path, browser, rtf: float) -> list[tuple[float, float]]:
     """One long run with the page open in ``browser``, the view's updates switched on and off
-    every :data:`SEGMENT_S` of wall time (:meth:`LiveView.hold`). Returns the slowdowns [%] of
-    each updated segment against the mean of its two neighbours (real-time factors over each
-    segment after its first :data:`SEGMENT_SKIP_S`, while the browser's rendering follows the
-    switch): drift in the machine's load at time scales above a few seconds cancels out."""
+    every :data:`SEGMENT_S` of wall time (:meth:`LiveView.hold`), about :data:`ALT_WALL_S` long
+    at the real-time factor ``rtf`` of the runs without a view. Returns, per updated segment
+    between two held ones, (real-time factor, control loop CPU per simulated s) each relative
+    to the mean of its two neighbours' (measured over each segment after its first
+    :data:`SEGMENT_SKIP_S`, while the browser's rendering follows the switch): drift in the
+    machine's load at time scales above a few seconds cancels out."""
     import threading
 
-    unit, view = _build(program, ALT_CYCLES, True)
+    cycles = int(min(max(ALT_WALL_S * rtf / PACK_CYCLE_S, ALT_MIN_CYCLES), ALT_MAX_CYCLES))
+    unit, view = _build(program, cycles, True)
     page = browser.new_page(viewport={"width": 1000, "height": 760})
-    segments: list[tuple[bool, float]] = []  # (updated, real-time factor)
+    segments: list[tuple[bool, float, float]] = []  # (updated, real-time factor, cpu / sim s)
     done = threading.Event()
+    loop_clock = time.pthread_getcpuclockid(threading.get_ident())  # unit.run runs here
 
     def switch() -> None:
         on = False
@@ -253,10 +272,13 @@ def _alternating(program: Path, browser) -> list[float]:
             view.hold(not on)
             if done.wait(SEGMENT_SKIP_S):
                 return
-            t0, s0 = time.perf_counter(), unit.time
+            t0, s0, c0 = time.perf_counter(), unit.time, time.clock_gettime(loop_clock)
             if done.wait(SEGMENT_S - SEGMENT_SKIP_S):
                 return
-            segments.append((on, (unit.time - s0) / (time.perf_counter() - t0)))
+            sim = unit.time - s0
+            if sim > 0:
+                segments.append((on, sim / (time.perf_counter() - t0),
+                                 (time.clock_gettime(loop_clock) - c0) / sim))
             on = not on
 
     try:
@@ -275,9 +297,10 @@ def _alternating(program: Path, browser) -> list[float]:
         unit.close()
     out = []
     for k in range(1, len(segments) - 1):
-        on, rtf = segments[k]
+        on, rtf_k, cpu_k = segments[k]
         if on and not segments[k - 1][0] and not segments[k + 1][0]:
-            out.append(100 * (1 - 2 * rtf / (segments[k - 1][1] + segments[k + 1][1])))
+            out.append((2 * rtf_k / (segments[k - 1][1] + segments[k + 1][1]),
+                        2 * cpu_k / (segments[k - 1][2] + segments[k + 1][2])))
     return out
 
 
@@ -311,11 +334,15 @@ def _renderer_alone(browser) -> dict[str, float]:
             if case == "still":
                 _browser_quiet()
             pids = _browser_pids()
-            c0, w0 = _browser_cpu(pids), time.perf_counter()
+            c0, w0, f0 = _browser_kinds(pids), time.perf_counter(), _page_frames(page)
             time.sleep(RENDER_S)
-            out[case] = (_browser_cpu(pids) - c0) / (time.perf_counter() - w0)
-            print(f"view bench: renderer alone, arm {case}: browser {out[case]:.2f} cores, "
-                  f"load {os.getloadavg()[0]:.2f}", file=sys.stderr, flush=True)
+            wall = time.perf_counter() - w0
+            kinds = {k: (v - c0[k]) / wall for k, v in _browser_kinds(pids).items()}
+            out[case] = sum(kinds.values())
+            print(f"view bench: renderer alone, arm {case}: browser {out[case]:.2f} cores "
+                  f"(renderer {kinds['renderer']:.2f}, gpu {kinds['gpu']:.2f}), page "
+                  f"{(_page_frames(page) - f0) / wall:.1f} frames/s, load "
+                  f"{os.getloadavg()[0]:.2f}", file=sys.stderr, flush=True)
     finally:
         page.close()
         view.close()
@@ -347,6 +374,7 @@ def _log_run(k: int, repeats: int, mode: str, r: dict) -> None:
           f"load {r['load']:.2f}->{r['load_after']:.2f} loop cpu/sim s {r['cpu']:.4f} "
           f"frames {r['frames']} other threads {r['feed']:.2f} % "
           f"view process {r['view']:.1f} % browser {r['browser']:.2f} cores "
+          f"page {r['page_fps']:.1f} frames/s "
           f"(renderer {kinds['renderer']:.2f}, gpu {kinds['gpu']:.2f}; quiet after "
           f"{r['quiet']:.0f} s) threads [{threads}]", file=sys.stderr, flush=True)
 
@@ -372,11 +400,13 @@ def run(quick: bool = False) -> BenchReport:
                 runs[-1][mode] = r
                 loads += [r["load"], r["load_after"]]
                 _log_run(k, repeats, mode, r)
-        alternating = [] if browser is None else _alternating(program, browser)
+        rtf_none = float(np.median([r["none"]["rtf"] for r in runs]))
+        alternating = [] if browser is None else _alternating(program, browser, rtf_none)
         loads.append(os.getloadavg()[0])
         if alternating:
-            print("view bench: alternating segments, slowdown % while updated: "
-                  + " ".join(f"{x:.1f}" for x in alternating)
+            print("view bench: alternating segments, RTF / CPU per simulated s while updated, "
+                  "relative to the neighbours: "
+                  + " ".join(f"{x:.3f}/{c:.3f}" for x, c in alternating)
                   + f"; load {os.getloadavg()[0]:.2f}", file=sys.stderr, flush=True)
         alone = {} if browser is None else _renderer_alone(browser)
         loads.append(os.getloadavg()[0])
@@ -424,17 +454,21 @@ def run(quick: bool = False) -> BenchReport:
                  BenchRow("  of it the renderer process (scripts, layout, paint)",
                           kind("browser", "renderer"), "cores"),
                  BenchRow("  of it the GPU process (software WebGL, compositing)",
-                          kind("browser", "gpu"), "cores")]
+                          kind("browser", "gpu"), "cores"),
+                 BenchRow("page's animation frames per second during the run",
+                          med("browser", "page_fps"), "1/s")]
     if alone:
         rows += [BenchRow("browser CPU, page open, no run, arm still", alone["still"], "cores"),
                  BenchRow("browser CPU, page open, no run, arm moving", alone["moving"],
                           "cores")]
     if alternating:
         alt = np.array(alternating)
-        rows += [BenchRow("slowdown while the page is updated, alternating segments (median)",
-                          float(np.median(alt)), "%", 5.0),
-                 BenchRow("  alternating segments: lowest", float(alt.min()), "%"),
-                 BenchRow("  alternating segments: highest", float(alt.max()), "%"),
+        rows += [BenchRow("RTF updated / held, alternating segments (median)",
+                          float(np.median(alt[:, 0])), "", 0.95, Better.HIGHER),
+                 BenchRow("  alternating segments: lowest", float(alt[:, 0].min()), ""),
+                 BenchRow("  alternating segments: highest", float(alt[:, 0].max()), ""),
+                 BenchRow("  control loop CPU per simulated s updated / held (median)",
+                          float(np.median(alt[:, 1])), "", 1.05),
                  BenchRow("  alternating segments paired", float(len(alt)), "")]
     notes = (f"programs/pack.pdl --cycles {CYCLES} in lock-step, built as `vrc run` builds it "
              f"(with --view 0 for a view), {repeats} repeat(s), rotating order, ratios paired "

@@ -19,6 +19,7 @@ stderr while the run goes on.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import queue
 import subprocess
@@ -43,6 +44,7 @@ MAX_RATE_HZ = 30.0
 DEFAULT_FPS = 10.0
 Q_DISPLAY_STEP = 1e-4  # rad: a smaller joint motion is not drawn (0.1 mm at 1 m)
 STILL_PERIOD_S = 1.0  # s: a snapshot this often while nothing visible changes (the panel's clock)
+TAKEOVER_PERIODS = 3.0  # display periods without a publisher call: the sampler publishes
 SWITCH_INTERVAL_S = 0.001  # in the view process only (see open_server)
 START_TIMEOUT_S = 120.0  # the view process imports viser and Pinocchio: slow on a busy machine
 _PATH_SAMPLES = 120  # points per planned trajectory
@@ -214,10 +216,9 @@ class LiveView:
     def __init__(self, robot, port: int = 8080, title: str = "vrc",
                  rate_hz: float | None = None, pendant=None):
         from vrc.controller.view import wire
+        from vrc.controller.view.pacing import SOFTWARE_FPS
         from vrc.controller.view.shared import SharedState
         from vrc.controller.view.web_pendant import CommandQueue
-
-        from vrc.controller.view.pacing import SOFTWARE_FPS
 
         self.robot = robot
         # the default rate drops under a software renderer (controller.view.pacing); a rate
@@ -238,7 +239,7 @@ class LiveView:
         self._stop = threading.Event()
         self._watched = threading.Event()  # at least one tab is connected
         self._held = False  # hold(True): publish nothing for now
-        self._sampling = True  # False: the attach() thread ends (a publisher took over)
+        self._loop_at = -math.inf  # wall time of the control loop's last publisher call
         self._writer = threading.Lock()  # the shared block has one writer at a time
         self._pipe_lock = threading.Lock()
         self._sent_key: tuple | None = None
@@ -293,23 +294,31 @@ class LiveView:
     def publisher(self, progress: Callable[[float], None] | None = None, unit=None):
         """A ``progress`` callback for :meth:`ControlUnit.run` that publishes ``unit``'s state
         (:func:`snapshot_of`) from the control loop itself, then calls ``progress`` (simulated
-        time [s]) if given. See :class:`Publisher`. A sampling thread (:meth:`attach`) ends:
-        the control loop takes over."""
-        self._sampling = False
+        time [s]) if given. See :class:`Publisher`. While it is being called, a sampling
+        thread (:meth:`attach`) only watches: it publishes again once the loop has not called
+        for :data:`TAKEOVER_PERIODS` display periods (the run has ended: its last state)."""
+        self._loop_at = time.perf_counter()
         return Publisher(self, unit, progress)
 
     def attach(self, source: Callable[[], ArmSnapshot | None]) -> None:
-        """Publish ``source()`` at the display rate from a thread of ours (while watched)."""
+        """Publish ``source()`` at the display rate from a thread of ours (while watched, and
+        while no :meth:`publisher` is being called)."""
         self._spawn(self._sampler, "vrc-view-sample", source)
 
     def _sampler(self, source) -> None:
         next_at = time.perf_counter()
-        while not self._stop.is_set() and self.alive and self._sampling:
+        while not self._stop.is_set() and self.alive:
             if not self._watched.is_set():
                 self._watched_or_stop()
                 next_at = time.perf_counter()
                 continue
-            self.offer(source, _sampler=True)
+            now = time.perf_counter()
+            quiet = TAKEOVER_PERIODS * self.period - (now - self._loop_at)
+            if quiet > 0:  # the control loop publishes: look again when it could have stopped
+                self._stop.wait(quiet)
+                next_at = time.perf_counter()
+                continue
+            self.offer(source)
             next_at += self.period
             delay = next_at - time.perf_counter()
             if delay < 0:  # fell behind (busy machine): skip frames, never queue them
@@ -317,18 +326,16 @@ class LiveView:
             self._stop.wait(delay)
 
     def _watched_or_stop(self) -> None:
-        while self._sampling and not (self._stop.is_set() or self._watched.wait(0.5)):
+        while not (self._stop.is_set() or self._watched.wait(0.5)):
             pass  # a closed tab costs nothing: no sampling
 
-    def offer(self, source: Callable[[], ArmSnapshot | None], _sampler: bool = False) -> bool:
+    def offer(self, source: Callable[[], ArmSnapshot | None]) -> bool:
         """Take ``source()`` and publish it if a tab is watching and the page would show it
         differently (a joint moved by :data:`Q_DISPLAY_STEP`, the panel changed, or
         :data:`STILL_PERIOD_S` has passed). Never raises: a unit between states is skipped."""
         if not self.watched:
             return False
         with self._writer:  # one writer at a time (a sampler hands over to a publisher)
-            if _sampler and not self._sampling:
-                return False
             try:
                 self.offers += 1
                 snap = source()
@@ -471,11 +478,13 @@ class Publisher:
         self._source = (lambda: snapshot_of(unit)) if unit is not None else None
         self._blocks = None if unit is None else int(getattr(unit, "max_block_cycles", 1))
         self._mark: tuple[float, float] | None = None  # (wall, simulated) at the last offer
+        self.published = 0  # states this publisher wrote (for tests)
 
     def __call__(self, sim_t: float) -> None:
         if self.progress is not None:
             self.progress(sim_t)
         now = time.perf_counter()
+        self.view._loop_at = now
         if now < self._next:
             return
         self._next = now + self.every
@@ -485,8 +494,8 @@ class Publisher:
                 self._mark = None
                 self._set_blocks(self._blocks)
             return
-        if self._source is not None:
-            view.offer(self._source)
+        if self._source is not None and view.offer(self._source):
+            self.published += 1
         self._adapt(now, sim_t)
 
     def _adapt(self, now: float, sim_t: float) -> None:

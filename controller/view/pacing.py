@@ -39,7 +39,8 @@ _SCRIPT = """
   var fps = (P.__vrcClient && P.__vrcClient.software) ? Math.min(asked, soft) : asked;
   if (P.__vrcPacing) { P.__vrcPacing.fps = fps; P.__vrcPacing.asked = asked; return; }
   var raf = P.requestAnimationFrame.bind(P);
-  var state = {fps: fps, asked: asked, frames: 0}, queue = new Map(), next = 1, pending = false, last = -1e9;
+  var state = {fps: fps, asked: asked, frames: 0};
+  var queue = new Map(), next = 1, pending = false, last = -1e9;
   function run(ts) {
     var q = queue;
     queue = new Map();

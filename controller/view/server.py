@@ -33,7 +33,10 @@ from vrc.controller.view.shared import TornRead
 __all__ = ["ViewServer", "main"]
 
 MAX_DUTY = 0.5  # share of one core the drawing thread may use before the display rate drops
-STATUS_RATE_HZ = 5.0  # status panel updates per second (the arm itself at the display rate)
+# status panel updates per second (the arm itself at the display rate): numbers for reading; each
+# update costs the page's scripts about 8 ms under software WebGL (measured: the renderer's
+# script time 0.10 → 0.06 s/s with the panel still, at 5 Hz)
+STATUS_RATE_HZ = 2.0
 NICENESS = 5  # the view process's scheduling niceness (added to the simulation's)
 
 

@@ -221,3 +221,130 @@ def test_the_view_process_loads_the_same_robot_file(name, tmp_path):
     assert type(again) is type(robot) and again.dof == robot.dof
     q = np.asarray(robot.home, dtype=float)
     np.testing.assert_allclose(again.fk(q), robot.fk(q), atol=1e-12)
+
+
+_WRITER = """
+import sys
+import numpy as np
+from vrc.controller.view.live import ArmSnapshot
+from vrc.controller.view.shared import SharedState
+
+block = SharedState.open(int(sys.argv[1]))
+for k in range(1, int(sys.argv[2])):
+    q = np.full(6, float(k))
+    block.publish(ArmSnapshot(t=float(k), q=q, q_ref=q + 0.5, line=k // 7, program=f"p{k // 7}",
+                              plan_key=(k // 7,)))
+"""
+
+
+def test_a_torn_record_is_never_read():
+    """A writer process (true parallelism) publishes as fast as it can records whose fields
+    all follow from one counter k; every record read meanwhile must be one whole record."""
+    import os
+    import subprocess
+    import sys
+
+    from vrc.controller.view.shared import TornRead
+
+    block = SharedState.create()
+    reader = SharedState.open(os.dup(block.fd))
+    writer = subprocess.Popen([sys.executable, "-c", _WRITER, str(block.fd), "100000"],
+                              pass_fds=(block.fd,))
+    whole = refused = 0
+    try:
+        while writer.poll() is None and whole < 20000:
+            try:
+                snap = reader.read(fresh_only=False)
+            except TornRead:
+                refused += 1
+                continue
+            if snap is None:
+                continue
+            k = snap.t
+            assert np.array_equal(snap.q, np.full(6, k)), snap
+            assert np.array_equal(snap.q_ref, np.full(6, k + 0.5)), snap
+            assert (snap.line, snap.program, snap.plan_key) == \
+                (int(k) // 7, f"p{int(k) // 7}", (int(k) // 7,)), snap
+            whole += 1
+        assert whole > 100, (whole, refused)  # it read while the writer wrote
+    finally:
+        writer.kill()
+        writer.wait(timeout=TIMEOUT_S)
+        reader.close()
+        block.close()
+
+
+def test_a_corrupt_record_is_refused():
+    """A copy whose bytes do not match the CRC the writer stored (as a copy torn by reordered
+    loads would be) is never returned."""
+    import os
+
+    from vrc.controller.view import shared
+
+    block = SharedState.create()
+    reader = SharedState.open(os.dup(block.fd))
+    try:
+        q = np.array([0.1, 0.2, 0.3])
+        block.publish(ArmSnapshot(t=1.0, q=q, q_ref=q))
+        block._buf[shared._STATE_AT + 16 + shared._HEAD.size] ^= 0xFF  # a byte of q[0]
+        with pytest.raises(shared.TornRead):
+            reader.read()
+        block.publish(ArmSnapshot(t=2.0, q=q, q_ref=q))
+        np.testing.assert_array_equal(reader.read().q, q)
+    finally:
+        reader.close()
+        block.close()
+
+
+def test_the_page_shows_what_the_control_loop_published():
+    """`vrc run --view` as the command builds and runs it, with a tab connected: the control
+    loop publishes the unit's state (the run's progress callback); after the run the view's own
+    thread publishes the final state, which is the unit's own, and which the view process's
+    drawing turns into the unit's link frames and joint table."""
+    import argparse
+    import io
+    import os
+    import re
+
+    from vrc.controller.commands import run as run_command
+    from vrc.controller.view.live import robot_source
+    from vrc.controller.view.server import ViewServer, _Outlet
+
+    from tests.integration.conftest import PROGRAMS
+
+    parser = argparse.ArgumentParser()
+    run_command.configure(parser)
+    args = parser.parse_args([str(PROGRAMS / "pack.pdl"), "--cycles", "1", "--view", "0"])
+    unit, view, *_ = run_command._build(args)
+    reader = None
+    try:
+        blocks = unit.max_block_cycles
+        with _tab(view):
+            publisher = view.publisher(None, unit)
+            unit.run(publisher)
+            assert publisher.published >= 1  # written by the control loop itself
+            assert unit.cycles_per_tick <= unit.max_block_cycles <= blocks
+            _until(lambda: view.last is not None and view.last.t == unit.time,
+                   "the final state to be published")
+            reader = SharedState.open(os.dup(view.shared.fd))  # as the view process maps it
+            snap = reader.read()
+        assert snap.t == unit.time and snap.state == unit.state.value
+        np.testing.assert_array_equal(snap.q, unit.q)
+        np.testing.assert_array_equal(snap.q_ref, unit.q_ref)
+        assert snap.program == unit.program_name == "pack"
+        page = ViewServer(wire.Start(robot_source(unit.robot), 0, "t"), _Outlet(io.BytesIO()))
+        try:
+            page.render(snap, (snap.plan_key, snap.path_q))
+            frames = page.scene.kin.link_frames(unit.q)
+            for handle, t in zip(page.scene.links, frames, strict=True):
+                np.testing.assert_allclose(handle.position, t[:3, 3], atol=1e-12)
+            rows = dict(re.findall(r"^\| (J\d) \| (-?\d+\.\d\d) \|", page.status.content,
+                                   flags=re.M))
+            assert rows == {f"J{i + 1}": f"{v:.2f}" for i, v in enumerate(np.degrees(unit.q))}
+        finally:
+            page.close()
+    finally:
+        if reader is not None:
+            reader.close()
+        view.close()
+        unit.close()
