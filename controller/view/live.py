@@ -506,7 +506,9 @@ class Publisher:
         cycle_s = float(getattr(self.unit, "cycle_s", 0.0)) or 1.0
         # a block's wall time: cycles · cycle_s / rtf ≤ self.every
         cycles = int(self.every * rtf / cycle_s)
-        floor = int(getattr(self.unit, "cycles_per_tick", 1))
+        # fewer than the unit's fewest cycles per block would run it cycle by cycle
+        floor = max(int(getattr(self.unit, "cycles_per_tick", 1)),
+                    int(getattr(self.unit, "min_block_cycles", 1)))
         self._set_blocks(min(max(cycles, floor, 1), self._blocks))
 
     def _set_blocks(self, cycles: int | None) -> None:
