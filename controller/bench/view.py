@@ -105,10 +105,12 @@ def _build(program: Path, cycles: int, view: bool):
 
 def _run_unit(unit, view):
     """``unit.run`` as `vrc run` calls it (:func:`controller.commands.run._run`): with the
-    view's publisher as the progress callback when there is a view."""
+    view's publisher as the progress callback when there is a view. Returns (summary,
+    publisher or None)."""
     if view is not None and hasattr(view, "publisher"):
-        return unit.run(view.publisher(None, unit))
-    return unit.run()
+        publisher = view.publisher(None, unit)
+        return unit.run(publisher), publisher
+    return unit.run(), None
 
 
 def _threads(pid: int) -> dict[str, float]:
@@ -226,7 +228,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
         threads0 = _threads(os.getpid())
         drawn0 = _page_frames(page)
         t0, main0, proc0 = time.perf_counter(), time.thread_time(), time.process_time()
-        summary = _run_unit(unit, view)
+        summary, publisher = _run_unit(unit, view)
         wall = time.perf_counter() - t0
         main = time.thread_time() - main0
         others = time.process_time() - proc0 - main
@@ -246,6 +248,8 @@ def _run_once(program: Path, mode: str, browser) -> dict:
             "view": 100 * view_cpu / main, "load": load, "load_after": os.getloadavg()[0],
             "cpu": main / summary.simulated_s, "browser": sum(kinds.values()), "kinds": kinds,
             "quiet": quiet, "wall": wall, "page_fps": drawn,
+            "publish": 0.0 if publisher is None else 100 * publisher.spent / main,
+            "blocks": unit.max_block_cycles,
             "threads": {k: v for k, v in busy.items() if v > 0.005}}
 
 
@@ -372,7 +376,8 @@ def _log_run(k: int, repeats: int, mode: str, r: dict) -> None:
     threads = " ".join(f"{name} {cpu:.2f}s" for name, cpu in sorted(r["threads"].items()))
     print(f"view bench: repeat {k + 1}/{repeats} {mode:7s} rtf {r['rtf']:.3f} "
           f"load {r['load']:.2f}->{r['load_after']:.2f} loop cpu/sim s {r['cpu']:.4f} "
-          f"frames {r['frames']} other threads {r['feed']:.2f} % "
+          f"frames {r['frames']} publishing {r['publish']:.2f} % blocks {r['blocks']} "
+          f"other threads {r['feed']:.2f} % "
           f"view process {r['view']:.1f} % browser {r['browser']:.2f} cores "
           f"page {r['page_fps']:.1f} frames/s "
           f"(renderer {kinds['renderer']:.2f}, gpu {kinds['gpu']:.2f}; quiet after "
@@ -444,6 +449,8 @@ def run(quick: bool = False) -> BenchReport:
                      float(np.median(cpu)), "", 1.05),
             BenchRow(f"control loop CPU per simulated s with / without, {label} (spread)",
                      float(cpu.max() - cpu.min()), ""),
+            BenchRow(f"publishing (in the control loop) / control loop's CPU, {label}",
+                     med(mode, "publish"), "%", 1.0),
             BenchRow(f"other threads' CPU / control loop's, {label}", med(mode, "feed"), "%",
                      1.0),
             BenchRow(f"view process CPU / control loop's, {label}", med(mode, "view"), "%"),

@@ -461,56 +461,34 @@ class Publisher:
     :meth:`ControlUnit.run` with the simulated time [s] (its ``progress`` callback).
 
     At most every half display period of wall time, while a tab is watching, it takes
-    :func:`snapshot_of` ``unit`` and publishes it (:meth:`LiveView.offer`: tens of µs, about
-    twenty times a second); otherwise a call costs a clock read. While watched it also keeps the
-    unit's blocks of bus cycles (``unit.max_block_cycles``: the cycles run between two calls)
-    to about half a display period of wall time, from the run's own real-time factor, so that
-    the page moves at the display rate; unwatched, the unit runs its blocks as without a view.
-    Calls ``progress(t)`` first when given.
+    :func:`snapshot_of` ``unit`` and publishes it (:meth:`LiveView.offer`: about 0.1 ms, some
+    twenty times a second, only when the page would show something new); otherwise a call
+    costs a clock read. It leaves the unit's blocks of bus cycles alone: with blocks of 0.5 s
+    simulated a page may move in steps of up to a block at a low real-time factor, but smaller
+    blocks would cost the simulation (measured: a limit of 37 cycles instead of 125 made the
+    control loop's CPU per simulated second 30 % larger). Calls ``progress(t)`` first when
+    given.
     """
 
     def __init__(self, view: LiveView, unit, progress: Callable[[float], None] | None = None):
         self.view = view
-        self.unit = unit
         self.progress = progress
         self.every = 0.5 * view.period  # s of wall time between two offers
         self._next = 0.0
         self._source = (lambda: snapshot_of(unit)) if unit is not None else None
-        self._blocks = None if unit is None else int(getattr(unit, "max_block_cycles", 1))
-        self._mark: tuple[float, float] | None = None  # (wall, simulated) at the last offer
-        self.published = 0  # states this publisher wrote (for tests)
+        self.published = 0  # states this publisher wrote (for tests and the bench)
+        self.spent = 0.0  # s of wall time in offers, on the control loop's thread (the bench)
 
     def __call__(self, sim_t: float) -> None:
         if self.progress is not None:
             self.progress(sim_t)
         now = time.perf_counter()
-        self.view._loop_at = now
+        view = self.view
+        view._loop_at = now
         if now < self._next:
             return
         self._next = now + self.every
-        view = self.view
-        if not view.watched:
-            if self._mark is not None:  # nobody looks: the unit's own blocks again
-                self._mark = None
-                self._set_blocks(self._blocks)
-            return
-        if self._source is not None and view.offer(self._source):
-            self.published += 1
-        self._adapt(now, sim_t)
-
-    def _adapt(self, now: float, sim_t: float) -> None:
-        mark, self._mark = self._mark, (now, sim_t)
-        if mark is None or self._blocks is None or now <= mark[0] or sim_t <= mark[1]:
-            return
-        rtf = (sim_t - mark[1]) / (now - mark[0])
-        cycle_s = float(getattr(self.unit, "cycle_s", 0.0)) or 1.0
-        # a block's wall time: cycles · cycle_s / rtf ≤ self.every
-        cycles = int(self.every * rtf / cycle_s)
-        # fewer than the unit's fewest cycles per block would run it cycle by cycle
-        floor = max(int(getattr(self.unit, "cycles_per_tick", 1)),
-                    int(getattr(self.unit, "min_block_cycles", 1)))
-        self._set_blocks(min(max(cycles, floor, 1), self._blocks))
-
-    def _set_blocks(self, cycles: int | None) -> None:
-        if cycles is not None and self.unit is not None:
-            self.unit.max_block_cycles = cycles
+        if self._source is not None and view.watched:
+            if view.offer(self._source):
+                self.published += 1
+            self.spent += time.perf_counter() - now

@@ -323,7 +323,7 @@ def test_the_page_shows_what_the_control_loop_published():
             publisher = view.publisher(None, unit)
             unit.run(publisher)
             assert publisher.published >= 1  # written by the control loop itself
-            assert min(unit.min_block_cycles, blocks) <= unit.max_block_cycles <= blocks
+            assert unit.max_block_cycles == blocks  # the view leaves the unit's blocks alone
             _until(lambda: view.last is not None and view.last.t == unit.time,
                    "the final state to be published")
             reader = SharedState.open(os.dup(view.shared.fd))  # as the view process maps it
