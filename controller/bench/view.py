@@ -353,8 +353,19 @@ def _renderer_alone(browser) -> dict[str, float]:
     return out
 
 
+def _autogroup(pid: int) -> str:
+    """The scheduling autogroup of ``pid`` ("" when unknown)."""
+    try:
+        return Path(f"/proc/{pid}/autogroup").read_text().split()[0]
+    except (OSError, IndexError):
+        return ""
+
+
 def _browser():
-    """(playwright, browser) driving Debian's chromium headless, or (None, None)."""
+    """(playwright, browser) driving Debian's chromium headless, or (None, None). Playwright
+    starts it in a session of its own, as a user's browser is not in the session of the
+    terminal that runs `vrc run` (with Linux's autogroup scheduling a session's threads share
+    one share of the cores); the bench logs both autogroups."""
     chromium = shutil.which("chromium")
     if chromium is None:
         return None, None
@@ -392,6 +403,10 @@ def run(quick: bool = False) -> BenchReport:
     modes = MODES if browser is not None else ("none", "closed")
     runs: list[dict[str, dict]] = []
     loads = [os.getloadavg()[0]]
+    if browser is not None:
+        groups = sorted({_autogroup(pid) for pid in _browser_pids()})
+        print(f"view bench: this process in {_autogroup(os.getpid())}, the browser in "
+              f"{' '.join(groups)}", file=sys.stderr, flush=True)
     try:
         # the first run of a process pays for compiling and warming caches: not counted
         warm = _run_once(program, "none", None)
