@@ -95,6 +95,36 @@ class _ViaArc:
     via_phi: float
 
 
+class _Replan:
+    """One planned move's target and settings, to plan it from any start: the first plan,
+    and again from where the arm stopped when the motion before it was cancelled
+    (:meth:`MotionQueue._restart_from_hold`). The target stays the one computed when the
+    statement ran (a MOVE RELATIVE keeps its destination)."""
+
+    def __init__(self, arm: ArmAdapter, req: MoveRequest, interp: Interpolation,
+                 target_pose: np.ndarray, target_q: np.ndarray | None, cnfg: str | None):
+        self.arm, self.req, self.interp = arm, req, interp
+        self.target_pose, self.target_q, self.cnfg = target_pose, target_q, cnfg
+        #: (motion id, request) of a MOVE CIRCULAR watched for AT VIA: its circle follows
+        self.via_of: tuple[int, MoveRequest] | None = None
+
+    def plan(self, start_q: np.ndarray):
+        """The segment from rest at ``start_q`` (n,) rad (raises the planner's errors)."""
+        return self.arm._plan_one(self.req, self.interp, start_q, self.target_pose,
+                                  self.target_q, self.cnfg)
+
+    def __call__(self, start_q: np.ndarray):
+        """The segment from ``start_q`` (n,) rad, or None when the planner refuses it."""
+        try:
+            segment = self.plan(start_q)
+        except (PlannerError, ControllerError):
+            return None
+        if self.via_of is not None:
+            motion_id, req = self.via_of
+            self.arm._via_arcs[motion_id] = self.arm._via_arc(req, start_q)
+        return segment
+
+
 class ArmAdapter:
     """Implements :class:`interpreter.ports.ArmPort` for one arm.
 
@@ -131,18 +161,21 @@ class ArmAdapter:
     # -- motion ---------------------------------------------------------------------------------
     def submit(self, req: MoveRequest) -> int:
         try:
-            segments = self._plan(req)
+            planned = self._plan(req)
         except (PlannerError, ControllerError) as exc:
             raise MotionRejected(str(exc)) from None
         term = self._termination(req)
         fly = self._fly(req) if req.fly else None
         motion_id = 0
         start_q = self.queue.end_q
-        for k, seg in enumerate(segments):
-            last = k == len(segments) - 1
+        via = any(h.event is MotionEvent.AT_VIA for h in req.conditions)
+        for k, (seg, replan) in enumerate(planned):
+            last = k == len(planned) - 1
             motion_id = self.queue.submit(seg, fly if last else Fly(FlyType.FLY_NORM, 100.0),
-                                          term, {"request": req})
-        if any(h.event is MotionEvent.AT_VIA for h in req.conditions):
+                                          term, {"request": req, "replan": replan})
+            if last and via:
+                replan.via_of = (motion_id, req)
+        if via:
             self._via_arcs[motion_id] = self._via_arc(req, start_q)
         self.requests.append(req)
         return motion_id
@@ -280,28 +313,32 @@ class ArmAdapter:
         base, uframe, tool = self._frames(req)
         return _inv(base) @ uframe @ pose_of_position(p) @ _inv(tool) @ self.robot.tool
 
-    def _plan(self, req: MoveRequest) -> list:
+    def _plan(self, req: MoveRequest) -> list[tuple[object, _Replan]]:
+        """The segments of ``req`` from where the queue ends, each with the way to plan it
+        again from another start (CANCEL CURRENT of the motion before it)."""
         start_q = self.queue.end_q
         start_pose = self.robot.fk(start_q)
         if req.kind is MoveTarget.ALONG:
             return self._plan_along(req, start_q)
         target_pose, target_q, cnfg = self._target(req, start_q, start_pose)
-        return [self._plan_one(req, req.interpolation, start_q, target_pose, target_q, cnfg)]
+        replan = _Replan(self, req, req.interpolation, target_pose, target_q, cnfg)
+        return [(replan.plan(start_q), replan)]
 
     def _plan_along(self, req: MoveRequest, start_q: np.ndarray) -> list:
-        segments = []
+        planned = []
         q = start_q
         for node in req.target:
             dest = _node_destination(node)
             sub = _replace_target(req, dest)
             sub, interp = _node_settings(sub, node, req.interpolation)
             pose, target_q, cnfg = self._target(sub, q, self.robot.fk(q))
-            seg = self._plan_one(sub, interp, q, pose, target_q, cnfg)
-            segments.append(seg)
+            replan = _Replan(self, sub, interp, pose, target_q, cnfg)
+            seg = replan.plan(q)
+            planned.append((seg, replan))
             q = seg.sample(seg.duration).q
-        if not segments:
+        if not planned:
             raise ControllerError("MOVE ALONG a path without nodes")
-        return segments
+        return planned
 
     def _target(self, req: MoveRequest, start_q: np.ndarray, start_pose: np.ndarray):
         kind, target = req.kind, req.target

@@ -65,6 +65,10 @@ class Termination:
     timeout: float = 2.0
 
 
+#: rad: a queued motion starting this close to where the arm holds needs no re-plan
+RESTART_TOL_RAD = 1e-9
+
+
 class EntryState(Enum):
     PENDING = "pending"
     RUNNING = "running"
@@ -363,8 +367,39 @@ class MotionQueue:
                     e.ended_at = self.now
         self._chains = [] if self._cancel_pending else self._chains[1:]
         self._cancel_pending = None
+        self._restart_from_hold()
         self.clock.reset()
         self.clock.start()
+
+    def _restart_from_hold(self) -> None:
+        """After CANCEL CURRENT: the next queued motion was planned from the end of the one
+        dropped, but the arm stopped where it was (:attr:`hold_q`). Re-plan that motion from
+        there (its entry's ``payload["replan"]``: start joints (n,) rad -> segment, or None when
+        the planner refuses that start; given by whoever submitted it; the target stays the
+        same), as a controller starts the next motion from the current position. A motion that
+        cannot be re-planned is cancelled too: never start with a jump."""
+        while self._chains:
+            chain = self._chains[0]
+            first = chain.entries[0]
+            start_q = np.asarray(first.segment.sample(0.0).q, dtype=float)
+            if np.abs(start_q - self.hold_q).max() <= RESTART_TOL_RAD:
+                return
+            replan = first.payload.get("replan")
+            segment = replan(self.hold_q.copy()) if replan is not None else None
+            if segment is not None:
+                start = segment.sample(0.0)
+                end = segment.sample(segment.duration)
+                first.segment = segment
+                first.start_pose = (start.pose if start.pose is not None
+                                    else self.robot.fk(start.q)).copy()
+                first.target_q = np.array(end.q, dtype=float)
+                first.target_pose = (end.pose if end.pose is not None
+                                     else self.robot.fk(end.q)).copy()
+                self._chains[0] = self._make_chain(chain.entries)
+                return
+            for e in chain.entries:
+                e.state, e.ended_at = EntryState.CANCELLED, self.now
+            self._chains.pop(0)
 
     # -- stepping -------------------------------------------------------------------------------
     def reference(self, dt: float, now: float, measured_q: np.ndarray,
