@@ -3,7 +3,7 @@
 :class:`LiveView` starts the view process (:mod:`controller.view.server`). The arm's state goes
 to it through shared memory (:mod:`controller.view.shared`): in a run, the control loop itself
 publishes an :class:`ArmSnapshot` of the unit after a step (:class:`Publisher`, the run's
-``progress`` callback: at most twice per display period of wall time, :data:`DEFAULT_FPS`, at
+``progress`` callback: at most once per display period of wall time, :data:`DEFAULT_FPS`, at
 most :data:`MAX_RATE_HZ`), and only while a browser tab is connected and only when the page
 would show a change (a joint moved by more than :data:`Q_DISPLAY_STEP`, the program's state or
 line changed; else once per :data:`STILL_PERIOD_S` for the clock). The simulation's process has
@@ -460,9 +460,9 @@ class Publisher:
     """The control loop's side of the view: called after every step of
     :meth:`ControlUnit.run` with the simulated time [s] (its ``progress`` callback).
 
-    At most every half display period of wall time, while a tab is watching, it takes
+    At most once per display period of wall time, while a tab is watching, it takes
     :func:`snapshot_of` ``unit`` and publishes it (:meth:`LiveView.offer`: about 0.1 ms, some
-    twenty times a second, only when the page would show something new); otherwise a call
+    ten times a second, only when the page would show something new); otherwise a call
     costs a clock read. It leaves the unit's blocks of bus cycles alone: with blocks of 0.5 s
     simulated a page may move in steps of up to a block at a low real-time factor, but smaller
     blocks would cost the simulation (measured: a limit of 37 cycles instead of 125 made the
@@ -473,7 +473,7 @@ class Publisher:
     def __init__(self, view: LiveView, unit, progress: Callable[[float], None] | None = None):
         self.view = view
         self.progress = progress
-        self.every = 0.5 * view.period  # s of wall time between two offers
+        self.every = view.period  # s of wall time between two offers
         self._next = 0.0
         self._source = (lambda: snapshot_of(unit)) if unit is not None else None
         self.published = 0  # states this publisher wrote (for tests and the bench)
