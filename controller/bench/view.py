@@ -464,7 +464,7 @@ def run(quick: bool = False) -> BenchReport:
                      float(np.median(cpu)), "", 1.05),
             BenchRow(f"control loop CPU per simulated s with / without, {label} (spread)",
                      float(cpu.max() - cpu.min()), ""),
-            BenchRow(f"publishing (in the control loop) / control loop's CPU, {label}",
+            BenchRow(f"publishing (loop thread CPU in offers) / control loop's CPU, {label}",
                      med(mode, "publish"), "%", 1.0),
             BenchRow(f"other threads' CPU / control loop's, {label}", med(mode, "feed"), "%",
                      1.0),

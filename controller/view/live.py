@@ -477,7 +477,7 @@ class Publisher:
         self._next = 0.0
         self._source = (lambda: snapshot_of(unit)) if unit is not None else None
         self.published = 0  # states this publisher wrote (for tests and the bench)
-        self.spent = 0.0  # s of wall time in offers, on the control loop's thread (the bench)
+        self.spent = 0.0  # s of the control loop thread's CPU in offers (for the bench)
 
     def __call__(self, sim_t: float) -> None:
         if self.progress is not None:
@@ -489,6 +489,7 @@ class Publisher:
             return
         self._next = now + self.every
         if self._source is not None and view.watched:
+            cpu0 = time.thread_time()
             if view.offer(self._source):
                 self.published += 1
-            self.spent += time.perf_counter() - now
+            self.spent += time.thread_time() - cpu0
