@@ -305,7 +305,34 @@ class ExprMixin:
                     return impl(a, kb, span)
 
                 rel_k.boolean = True
-                return rel_k
+                where = self._variable_slot(e.left, scope)
+                if where is None:
+                    return rel_k
+                # `i < 100`: the variable read inline; uninitialized or not a number: rel_k
+                # reports it as usual
+                if where[0] == "L":
+                    i = where[1]
+
+                    def local_rel(fr):
+                        a = fr.loc[i]
+                        ta = type(a)
+                        if ta is int or ta is float:
+                            return fn(a, kb)
+                        return rel_k(fr)
+
+                    local_rel.boolean = True
+                    return local_rel
+                cell = where[1]
+
+                def global_rel(fr):
+                    a = cell.v
+                    ta = type(a)
+                    if ta is int or ta is float:
+                        return fn(a, kb)
+                    return rel_k(fr)
+
+                global_rel.boolean = True
+                return global_rel
 
             def rel(fr):
                 a = left(fr)
@@ -317,7 +344,32 @@ class ExprMixin:
 
             rel.boolean = True  # always a BOOLEAN (or an error): WHILE/IF need no check
             return rel
+        if op == "MOD":
+            def mod(fr):
+                a = left(fr)
+                b = right(fr)
+                if type(a) is int and type(b) is int and b:
+                    r = a % b  # Python's floors; PDL2's truncates (the sign of a)
+                    return r - b if r and (a < 0) != (b < 0) else r
+                return impl(a, b, span)
+
+            return mod
         return lambda fr: impl(left(fr), right(fr), span)
+
+    def _variable_slot(self, e, scope):
+        """Where variable ``e`` is stored, resolved as :meth:`e_Name` resolves it: ``("L",
+        index)`` of a local, ``("G", cell)`` of a program variable; None when ``e`` is not a
+        variable's name."""
+        if not isinstance(e, A.Name):
+            return None
+        key = e.name.upper()
+        if key in scope.local_index:
+            return ("L", scope.local_index[key])
+        extra = getattr(self, "_consts_extra", None) or {}
+        if key in scope.consts or key in extra:
+            return None
+        cell = self.cp.cells.get(key)
+        return None if cell is None else ("G", cell)
 
     def e_Call(self, e: A.Call, scope):
         info = self._user_routine(e.name)

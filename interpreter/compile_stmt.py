@@ -6,6 +6,7 @@ statements (ACTIVATE, DEACTIVATE, PAUSE, UNPAUSE).
 from __future__ import annotations
 
 from vrc.interpreter import ast as A
+from vrc.interpreter import compile_loops
 from vrc.interpreter.compile_base import (
     _SLICE_YIELD,
     EXTERNAL,
@@ -116,17 +117,21 @@ class StmtMixin:
                     if fr.rt.slice_left <= 0:
                         yield _slice_pred()
 
-        if not waits and not labels:
-            # the same block as a plain call, for loops to run outside single-step mode (a
-            # generator per iteration costs a busy loop more than its statements)
+        # the same block as a plain call, for loops to run outside single-step mode (a
+        # generator per iteration costs a busy loop more than its statements): statements
+        # that cannot wait, and (fused, see compile_loops) generator statements that have a
+        # plain form of their own (an IF of such blocks)
+        plains = tuple(f if not w else getattr(f, "plain", None) for w, f in compiled)
+        plain_ok = (all(p is not None for p in plains) if compile_loops.FUSE else not waits)
+        if plain_ok and not labels:
             if n == 1:
-                f0, line0 = fns[0], lines[0]
+                f0, line0 = plains[0], lines[0]
 
                 def plain(fr):
                     fr.run.line = line0
                     f0(fr)
             else:
-                pairs = tuple(zip(lines, fns, strict=True))
+                pairs = tuple(zip(lines, plains, strict=True))
 
                 def plain(fr):
                     run = fr.run
@@ -135,6 +140,10 @@ class StmtMixin:
                         f(fr)
 
             gblk.plain = plain
+            # (a loop's fused forms look at them; leaves: the statements that are plain calls
+            # themselves, which set no line of their own)
+            gblk.fns, gblk.lines = plains, lines
+            gblk.leaves = tuple(not w for w, _ in compiled)
         return True, gblk
 
     def stmt(self, s, scope: _Scope):
@@ -201,6 +210,11 @@ class StmtMixin:
                 else:
                     general(fr)
 
+            def write_local(fr, v):
+                fr.loc[i] = v
+
+            # (what a loop's closed form needs: compile_loops._counters)
+            inc_local.bulk = (("L", i), lambda fr: fr.loc[i], write_local, k)
             return inc_local
         cell = self.cp.cells.get(key)
         kind = getattr(self.cp.var_types.get(key), "kind", None)
@@ -215,6 +229,10 @@ class StmtMixin:
             else:
                 general(fr)
 
+        def write_global(fr, v):
+            cell.v = v
+
+        inc_global.bulk = (("G", key), lambda fr: cell.v, write_global, k)
         return inc_global
 
     def s_CallStmt(self, s: A.CallStmt, scope):
@@ -269,6 +287,12 @@ class StmtMixin:
             else:
                 yield from eg(fr)
 
+        tp, ep = getattr(tg, "plain", None), getattr(eg, "plain", None)
+        if tp is not None and ep is not None:  # both branches plain: the IF is too
+            if not s.orelse:
+                if_gen.plain = lambda fr: tp(fr) if cond(fr) else None
+            else:
+                if_gen.plain = lambda fr: tp(fr) if cond(fr) else ep(fr)
         return True, if_gen
 
     def s_Select(self, s: A.Select, scope):
@@ -297,104 +321,6 @@ class StmtMixin:
             yield from orelse(fr)
 
         return True, select
-
-    def s_For(self, s: A.For, scope):
-        start, stop = self.expr(s.start, scope), self.expr(s.stop, scope)
-        get = self.expr(A.Name(s.var, s.var_span), scope)
-        setv = self.setter(A.Name(s.var, s.var_span), scope)
-        w, body = self.block(s.body, scope)
-        step = -1 if s.down else 1
-        span = s.span
-        gbody = _as_gen(w, body)
-
-        def for_gen(fr):
-            a, b = _int_of(start(fr), span), _int_of(stop(fr), span)
-            setv(fr, a)
-            rt = fr.rt
-            while (get(fr) <= b) if step > 0 else (get(fr) >= b):
-                yield from gbody(fr)
-                nxt = get(fr) + step
-                if not INT_MIN <= nxt <= INT_MAX:
-                    return
-                setv(fr, nxt)
-                rt.slice_left -= 1
-                if rt.slice_left <= 0:
-                    yield _slice_pred()
-
-        return True, for_gen
-
-    def s_While(self, s: A.While, scope):
-        cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "WHILE"))
-        w, body = self.block(s.body, scope)
-        if hoists:
-            hbody = _as_gen(w, body)
-
-            def while_hoisted(fr):
-                rt = fr.rt
-                while True:
-                    yield from _run_hoists(fr, hoists)
-                    if not cond(fr):
-                        return
-                    yield from hbody(fr)
-                    rt.slice_left -= 1
-                    if rt.slice_left <= 0:
-                        yield _slice_pred()
-
-            return True, while_hoisted
-        if not w:
-            def while_fast(fr):
-                rt = fr.rt
-                while cond(fr):
-                    body(fr)
-                    rt.slice_left -= 1
-                    if rt.slice_left <= 0:
-                        yield _slice_pred()
-
-            return True, while_fast
-        gbody = _as_gen(w, body)
-        plain = getattr(gbody, "plain", None)
-        if plain is not None:
-            def while_plain(fr):
-                rt, run = fr.rt, fr.run
-                while cond(fr):
-                    if run.stepping:
-                        yield from gbody(fr)
-                    else:
-                        plain(fr)
-                    rt.slice_left -= 1
-                    if rt.slice_left <= 0:
-                        yield _slice_pred()
-
-            return True, while_plain
-
-        def while_gen(fr):
-            rt = fr.rt
-            while cond(fr):
-                yield from gbody(fr)
-                rt.slice_left -= 1
-                if rt.slice_left <= 0:
-                    yield _slice_pred()
-
-        return True, while_gen
-
-    def s_Repeat(self, s: A.Repeat, scope):
-        cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "UNTIL"))
-        w, body = self.block(s.body, scope)
-        gbody = _as_gen(w, body)
-
-        def repeat(fr):
-            rt = fr.rt
-            while True:
-                yield from gbody(fr)
-                if hoists:
-                    yield from _run_hoists(fr, hoists)
-                if cond(fr):
-                    return
-                rt.slice_left -= 1
-                if rt.slice_left <= 0:
-                    yield _slice_pred()
-
-        return True, repeat
 
     def s_Goto(self, s: A.Goto, scope):
         label, span = s.label, s.span

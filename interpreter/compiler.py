@@ -12,6 +12,7 @@ statement ``s`` of AST class ``X`` is compiled by the method ``s_X`` and an expr
 - :mod:`~interpreter.compile_base`: cells, frames, types, control exceptions, helpers;
 - :mod:`~interpreter.compile_expr`: expressions, built-in calls, assignment targets;
 - :mod:`~interpreter.compile_stmt`: blocks, control flow, routine calls, program statements;
+- :mod:`~interpreter.compile_loops`: WHILE, REPEAT, FOR and their fused forms;
 - :mod:`~interpreter.compile_motion`: MOVE, hands, arm statements;
 - :mod:`~interpreter.compile_cond`: condition handlers and their scan;
 - :mod:`~interpreter.compile_devices`: WRITE / READ / OPEN FILE / CLOSE FILE.
@@ -40,6 +41,7 @@ from vrc.interpreter.compile_cond import CondMixin, ErrorEventMixin
 from vrc.interpreter.compile_devices import DeviceMixin
 from vrc.interpreter.compile_events import EventsMixin
 from vrc.interpreter.compile_expr import ExprMixin
+from vrc.interpreter.compile_loops import LoopMixin
 from vrc.interpreter.compile_motion import MotionMixin
 from vrc.interpreter.compile_stmt import StmtMixin
 from vrc.interpreter.values import UNINIT
@@ -71,8 +73,8 @@ def compile_program(node: A.Program, rt) -> CompiledProgram:
     return cp
 
 
-class _Compiler(EventsMixin, ExprMixin, StmtMixin, MotionMixin, CondMixin, ErrorEventMixin,
-                DeviceMixin):
+class _Compiler(EventsMixin, ExprMixin, StmtMixin, LoopMixin, MotionMixin, CondMixin,
+                ErrorEventMixin, DeviceMixin):
     """Compiles one program; each mixin contributes the ``s_X`` / ``e_X`` methods of its concern."""
 
     def __init__(self, cp: CompiledProgram, rt):
