@@ -779,12 +779,16 @@ class ControlUnit:
             message = "; ".join(m for m in (message, report()) if m)
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
-    def _quiet_horizon(self, injections: bool = False, ticks: bool = False) -> float:
+    def _quiet_horizon(self, injections: bool = False, ticks: bool = False,
+                       need: tuple[float, float] | None = None) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
         running on (a program wakes, an input or a hand changes, a run limit), or -inf.
         ``injections``: a fault still to inject is one more such time (else: -inf while any
         is left). ``ticks``: what only an interpolation tick can act on (a program that runs,
-        a new override, the run's end) makes the next tick the horizon (else: -inf)."""
+        a new override, the run's end) makes the next tick the horizon (else: -inf).
+        ``need``: (t, least): a horizon h with ``not h - t - 1e-6 > least`` is of no use to
+        the caller (:meth:`_advance_block`): -inf at once when the programs' wake time is
+        such (the other limits could only make it earlier, and the test is monotone in h)."""
         rt, opts = self.runtime, self.options
         if (self.state is not UnitState.RUNNING or rt is None
                 or (self._injections and not injections)
@@ -797,6 +801,8 @@ class ControlUnit:
             if not ticks:
                 return -math.inf
             wake = self._next_tick
+        if need is not None and not wake - need[0] - 1e-6 > need[1]:
+            return -math.inf  # (a busy program: its next tick is too close for a block)
         limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
         if self._injections:
             limits.append(self._injections[0].at)
@@ -823,13 +829,14 @@ class ControlUnit:
         error against the exact plan, the trace rows) is recorded per cycle from the block's
         rows, as :meth:`step_cycle` records it; a fault ends the block at its cycle."""
         tick = self.cycle_s
-        horizon = self._quiet_horizon(injections=True, ticks=True)
         t = self.time
         # the cycles that start before the horizon (by more than the float error of their
         # start times): their ticks are quiet, and a limit checked after a cycle (--until,
         # the blocked time) is reached at the block's last cycle at the earliest
+        least = tick * (self.min_block_cycles - 1)  # the span a block needs at least
+        horizon = self._quiet_horizon(injections=True, ticks=True, need=(t, least))
         span = horizon - t - 1e-6
-        if not span > tick * (self.min_block_cycles - 1):
+        if not span > least:
             return False
         cycles = min(int(span / tick) + 1, self.max_block_cycles)
         fewest = max(2, self.min_block_cycles)

@@ -433,6 +433,8 @@ class Runtime:
             self.io.write(port, index, False)
 
     def _scan(self, run: ProgramRun) -> None:
+        if not run.conditions:  # (the common case, every step: nothing to scan)
+            return
         from vrc.interpreter.compile_cond import scan_condition
 
         line = run.line  # a function called by a WHEN expression does not move the program
