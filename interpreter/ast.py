@@ -44,7 +44,7 @@ def _node(cls):
     """``@dataclass(frozen=True, slots=True)`` with the shared eq / hash / repr above."""
     cls.__eq__, cls.__hash__, cls.__repr__ = _node_eq, _node_hash, _node_repr
     if not cls.__doc__:  # (else dataclass builds one from inspect.signature: slow too)
-        cls.__doc__ = f"{cls.__name__}({', '.join(cls.__dict__.get('__annotations__', ()))})"
+        cls.__doc__ = f"{cls.__name__}({', '.join(cls.__annotations__)})"
     cls = dataclass(frozen=True, slots=True, eq=False, repr=False)(cls)
     names = tuple(f.name for f in fields(cls))
     cls._node_names = names

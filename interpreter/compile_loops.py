@@ -6,12 +6,12 @@ general form runs its body as a generator (it may wait, and in single-step mode 
 each statement). Outside single-step mode a body that cannot wait runs as a plain call (the
 block's ``plain``), and two fused forms go further, both exact:
 
-- **invariant condition**: when the condition reads nothing the body writes (literals, constants,
-  variables the body does not assign, ``$TIMER[k]``, which only the clock moves, and the clock
-  stands still within a step) and the body is made of simple statements (assignments to
-  variables of pure expressions, IF of those), the condition has the same value at every
-  iteration of a slice: it is evaluated once per slice and the body runs the slice's iterations
-  back to back;
+- **invariant condition** (WHILE, REPEAT): when the condition reads nothing the body writes
+  (literals, constants, variables the body does not assign, ``$TIMER[k]``, which only the
+  clock moves, and the clock stands still within a step) and the body is made of simple
+  statements (assignments to variables of pure expressions, IF of those), the condition has
+  the same value at every iteration of a slice: it is evaluated once per slice (REPEAT: after
+  the slice's first iteration) and the body runs the slice's iterations back to back;
 - **closed-form counters**: when such a body is nothing but counters (``n := n + k``, distinct
   INTEGER variables), the slice's ``m`` iterations are ``n + m·k`` at once when every counter
   is an integer and stays in range (the range is convex: the iterations in between are in range
@@ -126,6 +126,8 @@ class LoopMixin:
         w, body = self.block(s.body, scope)
         gbody = _as_gen(w, body)
         plain = getattr(gbody, "plain", None) if FUSE and not hoists else None
+        if plain is not None and _invariant(self, s.cond, s.body, scope):
+            return True, _repeat_invariant(cond, gbody, plain, _counters(gbody))
 
         def repeat(fr):
             rt, run = fr.rt, fr.run
@@ -263,6 +265,43 @@ def _while_invariant(cond, gbody, plain, counters):
             yield _SLICE_YIELD
 
     return while_invariant
+
+
+def _repeat_invariant(cond, gbody, plain, counters):
+    """REPEAT whose condition cannot change within a slice: after the slice's first iteration
+    the condition is known for the rest of it (false, or the loop has ended), so the other
+    ``max(slice_left, 1) - 1`` iterations run back to back (or at once by ``counters``)."""
+
+    def repeat_invariant(fr):
+        rt, run = fr.rt, fr.run
+        while True:
+            if run.stepping:
+                yield from gbody(fr)
+                if cond(fr):
+                    return
+                rt.slice_left -= 1
+                if rt.slice_left <= 0:
+                    yield _SLICE_YIELD
+                continue
+            n = rt.slice_left
+            if n < 1:
+                n = 1
+            plain(fr)
+            if cond(fr):
+                return
+            rest = n - 1
+            if rest and (counters is None or not counters(fr, rest)):
+                i = 0
+                try:
+                    for i in range(rest):  # noqa: B007 - i is the iterations done, for an error
+                        plain(fr)
+                except BaseException:
+                    rt.slice_left -= 1 + i
+                    raise
+            rt.slice_left -= n
+            yield _SLICE_YIELD
+
+    return repeat_invariant
 
 
 def _counters(gbody):

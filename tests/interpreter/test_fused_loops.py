@@ -224,3 +224,26 @@ def test_an_uninitialized_counter_in_a_polling_loop_is_reported_where_the_genera
             rt.step(clock.now)
         errors.append((err.value.message, err.value.span.line, err.value.span.col))
     assert errors[0] == errors[1] == ("variable n is uninitialized", 6, 10)
+
+
+REPEATS = [
+    # polling with REPEAT: the condition after the slice's first iteration decides the rest
+    "  $TIMER[1] := 0\n  n := 0\n  REPEAT\n    n := n + 1\n  UNTIL $TIMER[1] >= 95\n",
+    # two counters in closed form, one overflowing in the middle of a slice
+    "  n := 0\n  m := 2147483000\n  REPEAT\n    n := n + 1\n    m := m + 9\n  UNTIL k > 5\n",
+    # an IF in the body: back to back, not in closed form
+    "  n := 0\n  m := 0\n  REPEAT\n    n := n + 1\n    IF n MOD 4 = 0 THEN\n      m := m - 1\n"
+    "    ENDIF\n  UNTIL $TIMER[1] > 60\n",
+    # the condition true at the first iteration
+    "  n := 0\n  REPEAT\n    n := n + 1\n  UNTIL TRUE\n",
+]
+
+
+@pytest.mark.parametrize("budget", [1, 3, 50])
+@pytest.mark.parametrize("body", REPEATS)
+def test_repeat_loops_run_the_same_fused_and_unfused(body, budget, monkeypatch):
+    text = f"PROGRAM rnd\nVAR n, m, k, i : INTEGER\nBEGIN\n  k := 0\n{body}END rnd\n"
+    fused = _trace(text, budget, True, monkeypatch, steps=200)
+    assert fused == _trace(text, budget, False, monkeypatch, steps=200)
+    if body is REPEATS[0]:  # 10 ticks run the loop (the timer reads 0..90), budget each, + 1
+        assert fused[-1][0][0] == repr(10 * budget + 1)
