@@ -316,6 +316,8 @@ class ControlUnit:
         self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
         #: fewer cycles than this run one by one (a block call has a cost of its own)
         self.min_block_cycles = MIN_BLOCK_CYCLES
+        #: the last block's hold rows (:meth:`_hold_rows`)
+        self._hold_cache: tuple | None = None
         #: the tool positions of many cycles at once, to screen a block's path errors
         self._tool_positions = ToolPositions.of(self.robot)
         if self.cell_monitor is not None and self.cell_monitor.contact is not None:
@@ -850,8 +852,7 @@ class ControlUnit:
 
         k = plan.count
         if plan.chain is None:  # the hold position at rest, now and ahead
-            now_q = np.broadcast_to(queue.hold_q, (k, self.robot.dof))
-            zero = np.zeros_like(now_q)
+            now_q, zero = self._hold_rows(queue.hold_q, k)
             ref_cmd, ref_pos = JointBlock(now_q, zero, zero), now_q
         else:
             now_q = plan.q[:, 0]
@@ -900,6 +901,20 @@ class ControlUnit:
         self.time = self._servo_time()
         self._check_stopped()
         return True
+
+    def _hold_rows(self, hold_q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(k, n) rows of the hold position ``hold_q`` (n,) rad and (k, n) zeros, read-only:
+        the same arrays again while the hold position and ``k`` stay (a busy program's
+        short blocks at rest, one per tick)."""
+        cached = self._hold_cache
+        if (cached is not None and cached[0] is hold_q and cached[1] == k
+                and np.array_equal(cached[2], hold_q)):
+            return cached[3], cached[4]
+        rows = np.broadcast_to(hold_q, (k, len(hold_q)))
+        zero = np.zeros_like(rows)
+        zero.flags.writeable = False
+        self._hold_cache = (hold_q, k, hold_q.copy(), rows, zero)
+        return rows, zero
 
     def _quiet_ticks(self, starts: list[float]) -> None:
         """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
