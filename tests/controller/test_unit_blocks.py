@@ -183,6 +183,16 @@ def test_a_busy_program_runs_its_ticks_between_blocks(tmp_path):
     assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0
 
 
+def test_a_busy_program_at_rest_in_short_blocks(tmp_path):
+    """Decentralized (4 ms cycles, 2.5 per 10 ms tick), blocks of 2 cycles allowed: a busy
+    program at rest runs each stretch between its ticks as a block of the hold position, the
+    same run as cycle by cycle (the hold rows reused from block to block)."""
+    path = tmp_path / "busy.pdl"
+    path.write_text(BUSY.replace("  MOVE JOINT TO {10, 20, 30, 0, 40, 0} ADVANCE\n", ""))
+    got = _assert_same_runs(path, tmp_path, limit=3)
+    assert got["summary"]["status"] == "ENDED" and got["cycles"] > 0 and got["longest"] <= 3
+
+
 #: from outside the program, between cycles: HOLD, START, a pendant override and back, CANCEL
 SCRIPT = {150: lambda u: u.hold(), 260: lambda u: u.resume(),
           400: lambda u: u.set_override(55.0), 520: lambda u: u.set_override(100.0),
