@@ -55,25 +55,60 @@ class LoopMixin:
         span = s.span
         gbody = _as_gen(w, body)
         plain = getattr(gbody, "plain", None) if FUSE else None
+        if plain is None:
+            def for_gen(fr):
+                a, b = _int_of(start(fr), span), _int_of(stop(fr), span)
+                setv(fr, a)
+                rt = fr.rt
+                while (get(fr) <= b) if step > 0 else (get(fr) >= b):
+                    yield from gbody(fr)
+                    nxt = get(fr) + step
+                    if not INT_MIN <= nxt <= INT_MAX:
+                        return
+                    setv(fr, nxt)
+                    rt.slice_left -= 1
+                    if rt.slice_left <= 0:
+                        yield _SLICE_YIELD
 
-        def for_gen(fr):
+            return True, for_gen
+
+        def for_plain(fr):
+            # as for_gen; outside single-step mode the slice's iterations with the slice
+            # counted in a local (see _while_plain)
             a, b = _int_of(start(fr), span), _int_of(stop(fr), span)
             setv(fr, a)
             rt, run = fr.rt, fr.run
-            while (get(fr) <= b) if step > 0 else (get(fr) >= b):
-                if plain is not None and not run.stepping:
-                    plain(fr)
-                else:
+            while True:
+                if run.stepping:
+                    if not ((get(fr) <= b) if step > 0 else (get(fr) >= b)):
+                        return
                     yield from gbody(fr)
-                nxt = get(fr) + step
-                if not INT_MIN <= nxt <= INT_MAX:
-                    return
-                setv(fr, nxt)
-                rt.slice_left -= 1
-                if rt.slice_left <= 0:
-                    yield _SLICE_YIELD
+                    nxt = get(fr) + step
+                    if not INT_MIN <= nxt <= INT_MAX:
+                        return
+                    setv(fr, nxt)
+                    rt.slice_left -= 1
+                    if rt.slice_left <= 0:
+                        yield _SLICE_YIELD
+                    continue
+                left = rt.slice_left
+                try:
+                    while True:
+                        if not ((get(fr) <= b) if step > 0 else (get(fr) >= b)):
+                            return
+                        plain(fr)
+                        nxt = get(fr) + step
+                        if not INT_MIN <= nxt <= INT_MAX:
+                            return
+                        setv(fr, nxt)
+                        left -= 1
+                        if left <= 0:
+                            break
+                finally:
+                    rt.slice_left = left
+                yield _SLICE_YIELD
 
-        return True, for_gen
+        return True, for_plain
 
     def s_While(self, s: A.While, scope):
         cond, hoists = self.hoisted(lambda: self.cond(s.cond, scope, "WHILE"))
