@@ -215,8 +215,11 @@ class _Stats:
 #: s of bus cycles a block runs at most (the progress shown and the run's limits are checked
 #: between blocks)
 BLOCK_S = 0.5
-#: the fewest cycles worth a block (the compiled block path costs about four cycles per call)
-MIN_BLOCK_CYCLES = 8
+#: the fewest cycles worth a block: from 2 cycles on, one ``run_block`` call costs less than
+#: ``cycle()`` per cycle (hb's break-even, both laws, session 20: decentralized 2 cycles 335 µs
+#: per cycle against 499 one by one, computed torque 267 against 343), so a busy program's
+#: 2-3 cycles between its ticks run as a block too
+MIN_BLOCK_CYCLES = 2
 
 
 class ControlUnit:
