@@ -295,6 +295,7 @@ class DriveNode:
 
     # ------------------------------------------------------------------ side effects
     def _after_write(self, index: int, sub: int) -> None:
+        self.system.objects_version += 1  # (the block path's cached configuration is stale)
         v = self.values
         lp = self.loops
         i = self.i

@@ -3,6 +3,7 @@ supervision, true-state read-out and fault injection (API.md)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from operator import le
@@ -36,6 +37,7 @@ from vrc.drives.node import (
     DriveNode,
 )
 from vrc.drives.pdo import Pdo
+from vrc.drives.plan import BlockPlan, plan_cycles
 from vrc.drives.plant import ArmDynamics, Plant
 from vrc.drives.supervision import SyncWatch, rpdo_length_error, rpdo_length_ok
 from vrc.drives.timing import FrameSpec
@@ -58,6 +60,18 @@ _STEADY_KEYS = {(0x6040, 0): None, (0x607A, 0): kernel.RX_TARGET, (0x60B2, 0): k
                 (0x60B1, 0): kernel.RX_V_OFF, (0x6071, 0): kernel.RX_T_TARGET}
 _STEADY_COLUMNS = {_C_SW: kernel.TX_SW, _C_POS: kernel.TX_POS, _C_VEL: kernel.TX_VEL,
                    _C_TQ: kernel.TX_TQ}
+_CW, _TARGET, _PERIOD = (0x6040, 0), (0x607A, 0), (0x1006, 0)
+# the RPDO rows that tell the kernel an object is mapped (cfg flags)
+_RX_FLAGS = {kernel.RX_TQ_OFF: kernel.CFG_TQ_OFF, kernel.RX_V_OFF: kernel.CFG_V_OFF,
+             kernel.RX_T_TARGET: kernel.CFG_T_TARGET}
+# the kernel's ``ax`` rows read from the nodes' objects: configuration, stored set-points
+_AX_STATIC = ((kernel.AX_OFFSET, (0x60B0, 0)), (kernel.AX_LO, (0x607D, 1)),
+              (kernel.AX_HI, (0x607D, 2)), (kernel.AX_TW, _TARGET_WINDOW))
+_AX_STORED = ((kernel.AX_TARGET, _TARGET), (kernel.AX_TQ_OFF, (0x60B2, 0)),
+              (kernel.AX_V_OFF, (0x60B1, 0)), (kernel.AX_T_TARGET, (0x6071, 0)))
+# the set-point rows a block hands back to the loops
+_SP_BACK = tuple((name, kernel.SP_NAMES.index(name))
+                 for name in ("p_prev", "t_off", "v_off", "t_target"))
 STOP_TIMEOUT_S = 0.5  # a quick stop / fault reaction closes the brake after this at the latest
 
 
@@ -139,6 +153,10 @@ class DriveSystem:
         self._direct_plans: list = []
         self._direct_zip: tuple | None = None
         self._valid_rpdos: list = []
+        self._steady: _SteadyStatics | None = None
+        #: counts the nodes' object writes that have side effects (DriveNode._after_write):
+        #: the block path's cached configuration is derived again when it changes
+        self.objects_version = 0
         self.sync_watch = SyncWatch()  # SYNC-loss supervision of the master
         self.nodes = [
             DriveNode(self, i, nid, p, can_fd)
@@ -337,8 +355,16 @@ class DriveSystem:
             if store[key] == value:
                 continue  # unchanged set-point: no side effect needed
             store[key] = value
-            if index == 0x6071:  # every cycle in CST: DriveNode._after_write's line for it
+            # every cycle in CST and with feed-forward: DriveNode._after_write's lines for them
+            # (without its count of configuration changes, objects_version)
+            if index == 0x6071:
                 node.loops.t_target[node.i] = value * node.rated / 1000.0
+                continue
+            if index == 0x60B2:
+                node.loops.t_off[node.i] = value * node.rated / 1000.0
+                continue
+            if index == 0x60B1:
+                node.loops.v_off[node.i] = value * node.loops.cm[node.i]
                 continue
             after(index, key[1])
 
@@ -732,6 +758,55 @@ class DriveSystem:
 
     # ------------------------------------------------------------------ steady-state blocks
     # (the block path: many whole lock-step cycles in one compiled call, kernel.run_cycles)
+    def _steady_statics(self) -> _SteadyStatics:
+        """What the block path takes from the configuration, derived again only when it may
+        have changed: a rebuilt dispatch (:attr:`direct_version`: PDO mappings, heartbeat
+        consumers, NMT resets; the RPDO objects are replaced only then), a node object written
+        with its side effects (:attr:`objects_version`: 0x607D, 0x60B0, 0x6067, 0x1006, 0x1017,
+        0x1016, ratings, modes...) or the SYNC time-out factor."""
+        key = (self.direct_version, self.objects_version, self.sync_watch.factor)
+        cached = self._steady
+        if cached is not None and cached.key == key:
+            return cached
+        ok = self._direct_zip is None or all(c in _STEADY_COLUMNS for c in self._direct_zip)
+        targets = False
+        checks, writes, refs = [], [], {}
+        nodes, lp = self.nodes, self.loops
+        for node in nodes:
+            valid = [pdo for pdo in node.rpdos if pdo.valid]
+            keys = [k for pdo in valid for k in pdo.keys]
+            if len(set(keys)) != len(keys) or any(k not in _STEADY_KEYS for k in keys):
+                ok = False
+            targets |= _TARGET in keys
+            for pdo in valid:
+                checks.append((pdo, pdo.keys.index(_CW) if _CW in pdo.keys else -1))
+                writes.append((node.i, pdo))
+                for idx, k in enumerate(pdo.keys):
+                    refs.setdefault(k, []).append((node.i, pdo, idx))
+        vals = [node.values for node in nodes]
+        rated = [node.rated for node in nodes]
+        n = len(nodes)
+        ax = np.zeros((kernel.N_AX, n))
+        for row, k in _AX_STATIC:
+            ax[row] = [v[k] for v in vals]
+        ax[kernel.AX_RATED] = rated
+        ax[kernel.AX_CM] = lp.cm
+        ax[kernel.AX_PERMILLE] = [1000.0 / r for r in rated]
+        ax[kernel.AX_SW_BASE] = _SW_BASE[_OE]  # (every node: steady_ready holds)
+        ax[kernel.AX_MODE] = lp.mode[0]
+        ax[kernel.AX_POS_LO], ax[kernel.AX_POS_HI] = lp.pos_lo, lp.pos_hi
+        factor = self.sync_watch.factor
+        consumers = [(node.i, entry[0], entry[1]) for node in nodes for entry in node.consumers]
+        statics = self._steady = _SteadyStatics(
+            key, ok, targets, all(v[_PERIOD] for v in vals), tuple(checks), tuple(writes), refs,
+            round(vals[0][_PERIOD] * 1e-6 / self.h), ax,
+            np.array([node.hb_period for node in nodes], dtype=float),
+            np.array([factor * v[_PERIOD] * 1e-6 for v in vals], dtype=float),
+            frozenset(c[1] for c in consumers),
+            np.array([c[0] for c in consumers], dtype=np.int64),
+            np.array([c[2] for c in consumers], dtype=float))
+        return statics
+
     def steady_ready(self, cw: int) -> bool:
         """The next cycles may run as a block (:meth:`run_steady`) while the master sends the
         controlword ``cw``: the direct exchange holds (:meth:`direct_ready`), drives and plant
@@ -748,77 +823,68 @@ class DriveSystem:
         code = lp.code[0]
         if code not in (RUN_CSP, kernel.RUN_CST) or any(c != code for c in lp.code):
             return False
-        if any(c not in _STEADY_COLUMNS for c in self._direct_zip):
+        statics = self._steady_statics()
+        if not statics.ok or not statics.periods or (statics.targets and code != RUN_CSP):
             return False
         if not self.direct_ready():
             return False
         for node in self.nodes:
             memo = node._cw_memo
             if node.state is not _OE or memo is None or memo[1] != cw \
-                    or memo[0] is not node.state or memo[2] != node.prev_cw \
-                    or not node.values[(0x1006, 0)]:
+                    or memo[0] is not node.state or memo[2] != node.prev_cw:
                 return False
-            keys = [key for pdo in node.rpdos if pdo.valid for key in pdo.keys]
-            if len(set(keys)) != len(keys) or any(key not in _STEADY_KEYS for key in keys):
+        for pdo, at in statics.checks:
+            pending = pdo.pending
+            if pending is None or (at >= 0 and pending[at] != cw):
                 return False
-            if (0x607A, 0) in keys and code != RUN_CSP:
-                return False
-            for pdo in node.rpdos:
-                if pdo.valid and (pdo.pending is None
-                                  or dict(zip(pdo.keys, pdo.pending, strict=True)).get(
-                                      (0x6040, 0), cw) != cw):
-                    return False
         return True
 
     def cycle_times(self, k: int) -> np.ndarray:
         """(k + 1,) s: the clock at the SYNCs of the next ``k`` cycles of the present period
         (0x1006), and after the last one: exactly the values :meth:`advance` sets."""
-        m = round(self.nodes[0].values[(0x1006, 0)] * 1e-6 / self.h)
+        m = self._steady_statics().steps
         return (self._steps + np.arange(k + 1, dtype=np.int64) * m) * self.h
 
-    def heartbeat_plan(self, times: np.ndarray, master_beats: np.ndarray,
-                       master_node: int) -> tuple[np.ndarray, int]:
-        """The heartbeats the drives produce after each of the cycles between ``times``
-        ((k + 1,) s, :meth:`cycle_times`), as (k, n) bool (a frame sent after cycle j by axis
-        i), and how many of the k cycles may run as a block before a supervision of the drives
-        acts (a heartbeat consumer's time-out, an overdue SYNC). ``master_beats`` (k,) bool:
-        the cycles at whose SYNC the master ``master_node`` sends its heartbeat."""
-        k = len(times) - 1
-        after = times[1:]
-        sent = np.zeros((k, len(self.nodes)), dtype=bool)
-        limit = k
-        gaps = after - times[:-1]
-        beat_times = times[:-1][master_beats]
-        for node in self.nodes:
-            sent[:, node.i], _ = _heartbeats(node, after)
-            for entry in node.consumers:
-                if entry[0] != master_node:
-                    return sent, 0
-                # the consumer's last heartbeat seen before the end of each cycle
-                # (at SYNCs before that end: strictly earlier times)
-                before = np.nan if entry[2] is None else entry[2]
-                idx = np.searchsorted(beat_times, after, side="left") - 1
-                last = np.where(idx >= 0, beat_times[np.maximum(idx, 0)], before) \
-                    if len(beat_times) else np.full(k, before)
-                late = np.nonzero((after - last) > entry[1] + 1e-12)[0]
-                if len(late):
-                    limit = min(limit, int(late[0]))
-            timeout = self.sync_watch.factor * node.values[(0x1006, 0)] * 1e-6
-            late = np.nonzero(gaps > timeout + 1e-12)[0]
-            if len(late):
-                limit = min(limit, int(late[0]))
-        return sent, limit
+    def plan_block(self, times: np.ndarray, master_period: float, master_next: float,
+                   master_last: np.ndarray, master_timeout: float,
+                   master_node: int) -> BlockPlan | None:
+        """The heartbeats of the cycles between ``times`` ((k + 1,) s, :meth:`cycle_times`) and
+        how many may run as a block before a supervision acts (:func:`vrc.drives.plan.
+        plan_cycles`): the drives' own (their heartbeat producers, their consumers of the
+        master's heartbeat, their SYNC time-out) and the master's as it tells them: node
+        ``master_node`` sends a heartbeat every ``master_period`` s (0: none) from
+        ``master_next`` s (NaN: at the next SYNC) and finds a drive silent after
+        ``master_timeout`` s from ``master_last`` (n,) s (NaN: not seen yet). None when a drive
+        consumes another node's heartbeat (not modelled in blocks)."""
+        nodes = self.nodes
+        statics = self._steady_statics()
+        if statics.producers and statics.producers != {master_node}:
+            return None
+        k, n = len(times) - 1, len(nodes)
+        mb = np.zeros(k, dtype=np.bool_)
+        db = np.zeros((k, n), dtype=np.bool_)
+        m_nxt, d_nxt = np.empty(k), np.empty((k, n))
+        c_last = [math.nan if entry[2] is None else entry[2]
+                  for node in nodes for entry in node.consumers]
+        limit = plan_cycles(
+            times, float(master_period), float(master_next), np.array(master_last, dtype=float),
+            float(master_timeout), statics.hb_period,
+            np.array([node.hb_next for node in nodes], dtype=float),
+            np.array([node.heartbeat_enabled and node.alive for node in nodes], dtype=np.bool_),
+            statics.sync_timeout, statics.c_axis, statics.c_timeout,
+            np.array(c_last, dtype=float), mb, db, m_nxt, d_nxt)
+        return BlockPlan(int(limit), mb, db, m_nxt, d_nxt)
 
-    def run_steady(self, k: int, times: np.ndarray, sent: dict, master_beats: np.ndarray,
-                   drive_beats: np.ndarray, costs: np.ndarray, n_tpdo: int, n_rpdo: int,
+    def run_steady(self, k: int, times: np.ndarray, sent: dict, plan: BlockPlan,
+                   costs: np.ndarray, n_tpdo: int, n_rpdo: int,
                    fused: tuple | None = None) -> tuple[int, np.ndarray, float, bool]:
         """Run up to ``k`` cycles as one block (only when :meth:`steady_ready`): SYNC work,
         TPDO values, drives and plant, the drives' heartbeats and the hub's accounting of
         every frame, as the direct exchange does them cycle by cycle (kernel.run_cycles),
         leaving every object as it would. ``times`` (k + 1,) s: :meth:`cycle_times`;
         ``sent``: RPDO object key → (k, n) ints, the values the master sends in each cycle
-        (each latched at the next SYNC; the last ones are left pending); ``master_beats`` (k,)
-        and ``drive_beats`` (k, n) bool: the heartbeats on the bus (:meth:`heartbeat_plan`);
+        (each latched at the next SYNC; the last ones are left pending); ``plan``: the
+        heartbeats on the bus (:meth:`plan_block`, at least ``k`` cycles);
         ``costs`` (frames, 2): duration s and bits of the SYNC, the TPDOs, the RPDOs, the
         master's heartbeat and each node's heartbeat, in that order. Ends with a cycle at
         whose end supervision acts (following error, software limit): that cycle is run up to
@@ -830,50 +896,31 @@ class DriveSystem:
         arguments, then its own, and fills ``sent`` itself from the second cycle on)."""
         lp, plant, nodes = self.loops, self.plant, self.nodes
         n = len(nodes)
-        m = round(nodes[0].values[(0x1006, 0)] * 1e-6 / self.h)
+        statics = self._steady_statics()
+        m = statics.steps
         sp = lp.setpoints()
-        ax = np.zeros((kernel.N_AX, n))
         mode = lp.mode[0]
-        for node in nodes:
-            i, v = node.i, node.values
-            ax[kernel.AX_OFFSET, i] = v[(0x60B0, 0)]
-            ax[kernel.AX_LO, i], ax[kernel.AX_HI, i] = v[(0x607D, 1)], v[(0x607D, 2)]
-            ax[kernel.AX_RATED, i] = node.rated
-            ax[kernel.AX_CM, i] = lp.cm[i]
-            ax[kernel.AX_PERMILLE, i] = 1000.0 / node.rated
-            ax[kernel.AX_TW, i] = v[_TARGET_WINDOW]
-            ax[kernel.AX_SW_BASE, i] = _SW_BASE[node.state]
-            ax[kernel.AX_MODE, i] = mode
-            ax[kernel.AX_POS_LO, i], ax[kernel.AX_POS_HI, i] = lp.pos_lo[i], lp.pos_hi[i]
-            ax[kernel.AX_TARGET, i] = v[(0x607A, 0)]
-            ax[kernel.AX_TQ_OFF, i] = v[(0x60B2, 0)]
-            ax[kernel.AX_V_OFF, i] = v[(0x60B1, 0)]
-            ax[kernel.AX_T_TARGET, i] = v[(0x6071, 0)]
-            ax[kernel.AX_CLAMPED, i] = node.pos_clamped
+        # the SYNC work's constants and the nodes' stored set-points, one row per AX_* (the
+        # kernel updates the stored ones in place)
+        vals = [node.values for node in nodes]
+        ax = statics.ax.copy()
+        for row, key in _AX_STORED:
+            ax[row] = [v[key] for v in vals]
+        ax[kernel.AX_CLAMPED] = [node.pos_clamped for node in nodes]
         rx = np.zeros((k, kernel.N_RX, n))
         cfg = np.zeros(kernel.N_CFG)
         # the values latched at each SYNC: what is pending now, then the block's own
         pending = {}
         for key in sent:
-            now = pending[key] = np.empty((1, n), dtype=np.int64)
-            for node in nodes:
-                for pdo in node.rpdos:
-                    if pdo.valid and key in pdo.keys:
-                        now[0, node.i] = pdo.pending[pdo.keys.index(key)]
-
-        def latched():
-            return {key: np.concatenate([now, np.asarray(sent[key][:k - 1], dtype=np.int64)])
-                    for key, now in pending.items()}
-
-        rows = latched()
-        flags = {kernel.RX_TQ_OFF: kernel.CFG_TQ_OFF, kernel.RX_V_OFF: kernel.CFG_V_OFF,
-                 kernel.RX_T_TARGET: kernel.CFG_T_TARGET}
-        for key, values in rows.items():
+            now = pending[key] = np.empty(n, dtype=np.int64)
+            for i, pdo, idx in statics.refs.get(key, ()):
+                now[i] = pdo.pending[idx]
             row = _STEADY_KEYS[key]
             if row is not None:
-                rx[:, row, :] = values[:k]
-                if row in flags:
-                    cfg[flags[row]] = 1.0
+                rx[0, row] = now
+                rx[1:, row] = sent[key][:k - 1]
+                if row in _RX_FLAGS:
+                    cfg[_RX_FLAGS[row]] = 1.0
         cfg[kernel.CFG_LIMITS] = lp.limits_watched
         tx = np.zeros((k, kernel.N_TX, n))
         hub = np.array(accounting_state(self.hub))
@@ -881,31 +928,37 @@ class DriveSystem:
         run, extra = (kernel.run_cycles, ()) if fused is None else fused
         done = run(k, m, self.h, times, sp, lp.prm, lp.st, q, qd, qdd, plant.tau_ext,
                    *plant._chain_args, rx, ax, cfg, tx, hub, costs, n_tpdo, n_rpdo,
-                   master_beats, drive_beats, *extra)
+                   plan.master_beats[:k], plan.drive_beats[:k], *extra)
         if not done:
             return 0, tx[:0], 0.0, False
         tripped = bool(cfg[kernel.CFG_TRIPPED])
-        if fused is not None:
-            rows = latched()  # (the loop computed the set-points)
         # --- what the Python path leaves in the objects after ``done`` cycles
         plant.q, plant.qd, plant.qdd = q, qd, qdd
-        for name in ("p_prev", "t_off", "v_off", "t_target"):
-            getattr(lp, name)[:] = sp[kernel.SP_NAMES.index(name)]
+        for name, row in _SP_BACK:
+            getattr(lp, name)[:] = sp[row]
         if mode == 8:
             lp.p_target = [int(t) for t in sp[kernel.SP_P_TARGET]]
-        for node in nodes:
-            i, v = node.i, node.values
-            node.pos_clamped = bool(ax[kernel.AX_CLAMPED, i])
-            for key in rows:
-                v[key] = int(rows[key][done - 1, i])
-            for pdo in node.rpdos:
-                if pdo.valid:
-                    pdo.pending = tuple(int(sent[key][done - 1, i]) for key in pdo.keys)
-            for entry in node.consumers:  # the master's last heartbeat in the block
-                beats = np.nonzero(master_beats[:done])[0]
-                if len(beats):
-                    entry[2] = float(times[beats[-1]])
-            node.hb_next = _heartbeats(node, times[1:done + (not tripped)])[1]
+        for node, clamped in zip(nodes, ax[kernel.AX_CLAMPED].tolist(), strict=True):
+            node.pos_clamped = bool(clamped)
+        # (the last latched values: what was pending for a one-cycle block, else the block's)
+        for key, now in pending.items():
+            latched = now if done == 1 else np.asarray(sent[key][done - 2], dtype=np.int64)
+            for v, value in zip(vals, latched.tolist(), strict=True):
+                v[key] = value
+        last = {key: np.asarray(rows[done - 1], dtype=np.int64).tolist()
+                for key, rows in sent.items()}
+        for i, pdo in statics.writes:
+            pdo.pending = tuple([last[key][i] for key in pdo.keys])
+        beats = np.flatnonzero(plan.master_beats[:done])
+        if len(beats):  # the master's last heartbeat in the block
+            seen = float(times[beats[-1]])
+            for node in nodes:
+                for entry in node.consumers:
+                    entry[2] = seen
+        ran = done - 1 - tripped  # (the supervision of a tripped cycle is still to run)
+        if ran >= 0:
+            for node, nxt in zip(nodes, plan.drive_next[ran].tolist(), strict=True):
+                node.hb_next = nxt
         self.sync_watch.seen_all(self._node_ids, float(times[done - 1]))
         self.tau_joint = tx[done - 1, kernel.TX_TAU].copy()
         self._steps += done * m
@@ -922,25 +975,34 @@ class DriveSystem:
     def steady_answer(self, tx_row: np.ndarray) -> list[tuple]:
         """The answer :meth:`direct_sync` gave at a block's cycle whose TPDO values are
         ``tx_row`` (N_TX, n) (:meth:`run_steady`)."""
-        cols = {c: tx_row[r].astype(np.int64).tolist() for c, r in _STEADY_COLUMNS.items()}
-        return list(zip(*[cols[c] for c in self._direct_zip], strict=True))
+        cols = tx_row.astype(np.int64).tolist()
+        return list(zip(*[cols[_STEADY_COLUMNS[c]] for c in self._direct_zip], strict=True))
 
 
-def _heartbeats(node: DriveNode, after: np.ndarray) -> tuple[np.ndarray, float]:
-    """The heartbeats ``node`` sends at the ends of cycles ``after`` ((k,) s, in order), as
-    DriveSystem._supervise / DriveNode.check_heartbeats decide them: (k,) bool, and its
-    ``hb_next`` after the last one."""
-    k = len(after)
-    sent = np.zeros(k, dtype=bool)
-    nxt = node.hb_next
-    if node.hb_period <= 0:
-        return sent, nxt
-    due = after + 1e-12
-    j = int(np.searchsorted(due, nxt, side="left"))
-    while j < k:
-        sent[j] = node.heartbeat_enabled and node.alive
-        now = float(after[j])
-        while nxt <= now + 1e-12:
-            nxt += node.hb_period
-        j = int(np.searchsorted(due, nxt, side="left"))
-    return sent, nxt
+@dataclass(frozen=True)
+class _SteadyStatics:
+    """The block path's view of the configuration (:meth:`DriveSystem._steady_statics`, valid
+    for ``key``): ``ok`` every node's RPDOs map set-points the kernel takes, each once, and its
+    TPDO computed objects it gives; ``targets`` some node maps the CSP target; ``periods``
+    every node has a communication cycle period; ``checks`` (RPDO, index of the controlword
+    in it or -1) of every valid RPDO; ``writes`` (axis, RPDO) of the same; ``refs`` object key
+    → [(axis, RPDO, index)]: where the nodes' RPDOs carry it; ``steps`` inner steps per cycle;
+    ``ax`` (N_AX, n) the kernel's constant rows; ``hb_period`` (n,) s the drives' heartbeat
+    periods, ``sync_timeout`` (n,) s their SYNC time-outs; ``producers`` the nodes whose
+    heartbeats the drives consume, ``c_axis``, ``c_timeout`` (entries,) each consumer entry's
+    axis and time-out s (node order)."""
+
+    key: tuple
+    ok: bool
+    targets: bool
+    periods: bool
+    checks: tuple
+    writes: tuple
+    refs: dict
+    steps: int
+    ax: np.ndarray
+    hb_period: np.ndarray
+    sync_timeout: np.ndarray
+    producers: frozenset
+    c_axis: np.ndarray
+    c_timeout: np.ndarray

@@ -23,6 +23,7 @@ so the drives ramp down and close their brakes; ``faults`` says which drive and 
 from __future__ import annotations
 
 import functools
+import math
 import struct
 import threading
 from collections.abc import Callable, Sequence
@@ -178,6 +179,10 @@ class CanopenMaster:
         self.heartbeat_period = hb_ms / 1000.0  # s, 0: the master produces no heartbeat
         self._hb_next: float | None = None
         self._all_in = threading.Event()
+        # the block path's: RPDO field name → object key; (link, frame costs)
+        self._rpdo_keys = {e.name: (int(e.index), e.sub) for layout in self._images[0].rpdos
+                           for e in layout.entries if e.name}
+        self._block_costs: tuple | None = None
         # canopen network for SDO only; frames reach it through our receive hook.
         self.network = canopen.Network(bus)
         self.nodes: dict[int, canopen.RemoteNode] = {}
@@ -782,46 +787,30 @@ class CanopenMaster:
             return None
         return link
 
-    def heartbeat_plan(self, sync_times: np.ndarray) -> np.ndarray:
-        """(k,) bool: the SYNCs at ``sync_times`` (k,) s after which this master sends its
-        heartbeat (:meth:`_produce_heartbeat`'s decisions, on the clock values given)."""
-        sent, _ = self._heartbeats(sync_times)
-        return sent
+    def heartbeat_inputs(self) -> tuple[float, float, list, float, int]:
+        """This master's heartbeats as the drives plan a block with them
+        (``DriveSystem.plan_block``): its period s (0: it sends none), when the next is due
+        (NaN: at the next SYNC), each slot's last heartbeat seen (s, NaN: not yet), its
+        consumer time-out s, its node id."""
+        period = self.heartbeat_period if self.state is not MasterState.INIT else 0.0
+        nxt = math.nan if self._hb_next is None else self._hb_next
+        return (period, nxt, self.heartbeats.last_seen(), self.heartbeats.consumer_time,
+                self.config.master_node)
 
-    def _heartbeats(self, sync_times: np.ndarray) -> tuple[np.ndarray, float | None]:
-        k = len(sync_times)
-        sent = np.zeros(k, dtype=bool)
-        nxt = self._hb_next
-        if self.heartbeat_period <= 0 or self.state is MasterState.INIT:
-            return sent, nxt
-        early = sync_times + 1e-9
-        j = 0 if nxt is None else int(np.searchsorted(early, nxt, side="left"))
-        while j < k:
-            now = float(sync_times[j])
-            sent[j] = True
-            nxt = (now if nxt is None else max(nxt, now - 1e-9)) + self.heartbeat_period
-            j = int(np.searchsorted(early, nxt, side="left"))
-        return sent, nxt
-
-    def expiry_limit(self, sync_times: np.ndarray, beat_times: list) -> int:
-        """How many of the cycles whose SYNCs are at ``sync_times`` (k,) s may run before this
-        master's heartbeat consumer finds a node silent (:meth:`HeartbeatConsumer.expired` at
-        that cycle's feedback). ``beat_times[slot]``: sorted times (s) the node's heartbeats
-        arrive at (ends of cycles)."""
-        k = len(sync_times)
-        limit = k
-        consumer = self.heartbeats.consumer_time
-        for slot, node in enumerate(self.config.node_ids):
-            before = self.heartbeats.last(node)
-            beats = np.asarray(beat_times[slot], dtype=float)
-            prev = np.nan if before is None else before
-            idx = np.searchsorted(beats, sync_times, side="right") - 1
-            last = np.where(idx >= 0, beats[np.maximum(idx, 0)], prev) if len(beats) \
-                else np.full(k, prev)
-            late = np.nonzero((sync_times - last) > consumer)[0]
-            if len(late):
-                limit = min(limit, int(late[0]))
-        return limit
+    def block_costs(self, link: _DirectLink) -> np.ndarray:
+        """(frames, 2): duration s and bits of the frames of a block's cycles, in the order
+        ``DriveSystem.run_steady`` takes them (SYNC, TPDOs, RPDOs, this master's heartbeat,
+        each node's heartbeat); made once per link."""
+        cached = self._block_costs
+        if cached is not None and cached[0] is link:
+            return cached[1]
+        hub = link.hub
+        costs = np.array([*link.sync_cost, *link.tpdo_costs, *link.rpdo_costs,
+                          hub.frame_cost(0x700 + (self.config.master_node & 0x7F), 1, False),
+                          *[hub.frame_cost(0x700 + nid, 1, False)
+                            for nid in self.config.node_ids]], dtype=float)
+        self._block_costs = (link, costs)
+        return costs
 
     def steady_sent(self, position: np.ndarray, torque: np.ndarray,
                     velocity: np.ndarray) -> tuple[dict, int]:
@@ -837,22 +826,22 @@ class CanopenMaster:
         good = np.ones(k, dtype=bool)
         if "position" in used:
             raw = np.rint(position * cpr)
-            good &= np.isfinite(raw).all(axis=1) & (np.abs(raw) <= 2147483647).all(axis=1)
-            fields["position"] = np.where(np.isfinite(raw), raw, 0).astype(np.int64)
+            ok = (np.abs(raw) <= 2147483647).all(axis=1)  # (False for NaN and inf as well)
+            good &= ok
+            fields["position"] = _finite_or_zero(raw, ok).astype(np.int64)
         if "torque" in used or "torque_offset" in used:
             raw = np.rint(torque * self._permille_per_nm)
-            good &= np.isfinite(raw).all(axis=1)
-            tq = np.minimum(np.maximum(np.where(np.isfinite(raw), raw, 0), -32768.0), 32767.0)
+            ok = np.isfinite(raw).all(axis=1)
+            good &= ok
+            tq = np.minimum(np.maximum(_finite_or_zero(raw, ok), -32768.0), 32767.0)
             fields["torque"] = fields["torque_offset"] = tq.astype(np.int64)
         if "velocity_offset" in used:
             raw = np.rint(velocity * cpr)
-            good &= np.isfinite(raw).all(axis=1) & (np.abs(raw) <= 2147483647).all(axis=1)
-            fields["velocity_offset"] = np.where(np.isfinite(raw), raw, 0).astype(np.int64)
-        keys = {e.name: (int(e.index), e.sub) for layout in self._images[0].rpdos
-                for e in layout.entries if e.name}
-        sent = {keys[name]: fields.get(name, zeros) for name in keys}
-        bad = np.nonzero(~good)[0]
-        return sent, int(bad[0]) if len(bad) else k
+            ok = (np.abs(raw) <= 2147483647).all(axis=1)
+            good &= ok
+            fields["velocity_offset"] = _finite_or_zero(raw, ok).astype(np.int64)
+        sent = {key: fields.get(name, zeros) for name, key in self._rpdo_keys.items()}
+        return sent, k if good.all() else int(np.argmin(good))
 
     def steady_key(self, field: str) -> tuple[int, int]:
         """The object (index, sub) the RPDO field ``field`` (``"torque"``, ...) maps."""
@@ -864,13 +853,15 @@ class CanopenMaster:
 
     def steady_commit(self, link: _DirectLink, done: int, sync_times: np.ndarray,
                       positions: np.ndarray, velocities: np.ndarray, torques: np.ndarray,
-                      answer: list, stamp: float, beat_times: list,
+                      answer: list, stamp: float, beats: list, master_next: float,
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Leave the master as ``done`` cycles of :meth:`sync` / :meth:`feedback` /
         :meth:`command` would have (a block of the drives' ``run_steady``): TPDO values per cycle
         ``positions``, ``velocities`` [increments, increments/s], ``torques`` [‰] ((done, n)),
         the drives' last ``answer`` (``direct_sync``'s form), the hub ``stamp`` of the last frame
-        received, ``beat_times[slot]`` the heartbeats received. Returns the decoded feedback of
+        received, ``beats`` (node, s) the last heartbeat received of each node that sent one,
+        ``master_next`` s when this master's next heartbeat is due (``DriveSystem.plan_block``
+        after the last cycle). Returns the decoded feedback of
         every cycle: q rad, q̇ rad/s, τ N·m ((done, n) each), as :meth:`feedback` gives it."""
         self.cycle += done
         self._received = self._expected
@@ -882,10 +873,10 @@ class CanopenMaster:
             for j, name in enumerate(group.fields):
                 img[name] = cols[j]
         self._last_stamp = stamp
-        self._hb_next = self._heartbeats(sync_times[:done])[1]
-        for slot, node in enumerate(self.config.node_ids):
-            if len(beat_times[slot]):
-                self.heartbeats.beat(node, int(NmtState.OPERATIONAL), float(beat_times[slot][-1]))
+        if self.heartbeat_period > 0 and self.state is not MasterState.INIT:
+            self._hb_next = master_next
+        if beats:
+            self.heartbeats.beat_many(beats, int(NmtState.OPERATIONAL))
         sc = self.scaling
         q = positions / sc.counts_per_rad
         if self.config.torque_mode:
@@ -932,6 +923,11 @@ class CanopenMaster:
 
 
 _decode_state = functools.lru_cache(maxsize=1024)(decode_state)
+
+
+def _finite_or_zero(raw: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``raw`` with its non-finite values 0 (``ok`` (k,): the rows known to be finite)."""
+    return raw if ok.all() else np.where(np.isfinite(raw), raw, 0)
 
 
 def _message(cob_id: int, data: bytes, fd: bool) -> can.Message:

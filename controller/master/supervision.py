@@ -66,6 +66,19 @@ class HeartbeatConsumer:
             self._oldest = min((t for t in self._last.values() if t is not None),
                                default=math.inf)
 
+    def beat_many(self, beats: list, state: int) -> None:
+        """:meth:`beat` for each (node, time s) of ``beats``, in order (one state byte)."""
+        last = self._last
+        for node, now in beats:
+            if node in last:
+                last[node] = now
+                self.states[node] = state
+        self._oldest = min((t for t in last.values() if t is not None), default=math.inf)
+
+    def last_seen(self) -> list[float]:
+        """Each monitored node's last heartbeat time s, in node order (NaN: none yet)."""
+        return [math.nan if t is None else t for t in self._last.values()]
+
     def last(self, node: int) -> float | None:
         """Time in s of ``node``'s last heartbeat (None before the first)."""
         return self._last.get(node)

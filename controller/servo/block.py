@@ -67,14 +67,11 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
         return None
     k = len(ref_cmd)
     times = system.cycle_times(k)
-    master_beats = master.heartbeat_plan(times[:-1])
-    drive_beats, limit = system.heartbeat_plan(times, master_beats, master.config.master_node)
-    beat_times = [times[1:][drive_beats[:, i]] for i in range(drive_beats.shape[1])]
-    limit = min(limit, master.expiry_limit(times[:-1], beat_times))
-    if limit < 1:
+    plan = system.plan_block(times, *master.heartbeat_inputs())
+    if plan is None or plan.limit < 1:
         return None
     c0 = time.perf_counter()
-    k = limit
+    k = plan.limit
     fused = None
     if inside:  # the law runs in the loop: its torques and their RPDO values come out of it
         taus = np.zeros((k, ref_cmd.q.shape[1]))
@@ -89,23 +86,17 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
             return None
         k = good
     c1 = time.perf_counter()
-    hub = link.hub
-    node_ids = master.config.node_ids
-    costs = np.array([*link.sync_cost, *link.tpdo_costs, *link.rpdo_costs,
-                      hub.frame_cost(0x700 + (master.config.master_node & 0x7F), 1, False),
-                      *[hub.frame_cost(0x700 + nid, 1, False) for nid in node_ids]], dtype=float)
     done, tx, stamp, tripped = system.run_steady(
-        k, times[:k + 1], {key: rows[:k] for key, rows in sent.items()}, master_beats[:k],
-        drive_beats[:k], costs, len(link.tpdo_costs), len(link.rpdo_costs), fused)
+        k, times[:k + 1], {key: rows[:k] for key, rows in sent.items()}, plan,
+        master.block_costs(link), len(link.tpdo_costs), len(link.rpdo_costs), fused)
     if not done:
         return None
     c2 = time.perf_counter()
     answer = system.steady_answer(tx[done - 1])
-    ran = done - tripped  # the cycles whose heartbeats the kernel sent
-    beats = [times[1:ran + 1][drive_beats[:ran, i]] for i in range(drive_beats.shape[1])]
     q, qd, _ = master.steady_commit(
         link, done, times[:done], tx[:, kernel.TX_POS], tx[:, kernel.TX_VEL],
-        tx[:, kernel.TX_TQ], answer, stamp, beats)
+        tx[:, kernel.TX_TQ], answer, stamp, _last_beats(master, plan, times, done - tripped),
+        float(plan.master_next[done - 1]))
     if tripped:  # the last cycle's supervision, in Python (a fault, EMCY, heartbeats...)
         system.supervise_after()
     c3 = time.perf_counter()
@@ -114,6 +105,18 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     spent = (c1 - c0) * done / k + (c3 - c2) + ((c2 - c1) if fused is not None else 0.0)
     return SteadyBlock(done, q, qd, taus[:done], tx[:, kernel.TX_TAU].copy(), times[1:done + 1],
                        spent)
+
+
+def _last_beats(master: object, plan: object, times: np.ndarray, ran: int) -> list:
+    """(node, s) of the last heartbeat each drive sent in the first ``ran`` cycles of
+    ``plan`` (at the ends of cycles: ``times[j + 1]``), for the nodes that sent one."""
+    beats = plan.drive_beats[:ran]
+    if not ran or not beats.any():
+        return []
+    sent = beats.any(axis=0).tolist()
+    last = (ran - np.argmax(beats[::-1], axis=0)).tolist()  # (index into times: j + 1)
+    return [(node, float(times[j])) for node, s, j in zip(master.config.node_ids, sent, last,
+                                                           strict=True) if s]
 
 
 def _commands(servo: object, ref_cmd: object, k: int) -> tuple[np.ndarray, np.ndarray]:
