@@ -321,15 +321,29 @@ class ServoSim:
     def _run_block(self, ref_cmd: JointBlock, ref_pos: np.ndarray, fast: bool) -> ServoBlock:
         master, system = self.master, self.system
         k, n = len(ref_cmd), self.robot.dof
+        faults = len(master.faults)
+        costs = self.block_costs = []  # (cycles, controller s) per stretch, in order
+        first = run_steady_block(self, ref_cmd, ref_pos) if fast else None
+        if first is not None:
+            costs.append((first.cycles, first.compute_s))
+            if first.cycles == k or master.state is not MasterState.RUNNING \
+                    or len(master.faults) != faults:  # (the common case: one compiled stretch)
+                self.block_compute_s += first.compute_s
+                return ServoBlock(first.cycles, first.q, first.qd, first.tau, first.tau_joint,
+                                  first.time)
         q, qd = np.empty((k, n)), np.empty((k, n))
         tau, tau_joint, times = np.empty((k, n)), np.empty((k, n)), np.empty(k)
-        faults = len(master.faults)
         done = 0
         compute = 0.0
-        costs = self.block_costs = []  # (cycles, controller s) per stretch, in order
+        if first is not None:
+            done = first.cycles
+            q[:done], qd[:done], tau[:done] = first.q, first.qd, first.tau
+            tau_joint[:done], times[:done] = first.tau_joint, first.time
+            compute = first.compute_s
+        tried = fast and first is None  # (that attempt failed: the first cycle in Python)
         perf = time.perf_counter
         while done < k:
-            if fast:
+            if fast and not tried:
                 part = run_steady_block(self, _rows(ref_cmd, done), ref_pos[done:])
                 if part is not None:
                     j = done + part.cycles
@@ -341,6 +355,7 @@ class ServoSim:
                     if master.state is not MasterState.RUNNING or len(master.faults) != faults:
                         break  # (a block that ended where the drives' supervision acted)
                     continue
+            tried = False
             master.sync()
             c0 = perf()
             fb = master.feedback()

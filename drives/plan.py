@@ -26,17 +26,22 @@ class BlockPlan:
     ``master_next`` (k,) s; the drives' heartbeats at its end ``drive_beats`` (k, n) bool and
     their next due times after it ``drive_next`` (k, n) s (rows from ``limit`` on unset)."""
 
+
     limit: int
     master_beats: np.ndarray
     drive_beats: np.ndarray
     master_next: np.ndarray
     drive_next: np.ndarray
+    #: (k,) s: the master's last heartbeat in the block up to SYNC j (NaN: none yet)
+    master_seen: np.ndarray
+    #: (k, n) s: each drive's last heartbeat in the block up to the end of cycle j (NaN: none)
+    drive_seen: np.ndarray
 
 
 @njit(cache=True, nogil=True)
 def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_on,
-                sync_timeout, c_axis, c_timeout, c_last, mb, db, m_nxt,
-                d_nxt):  # pragma: no cover - compiled
+                sync_timeout, c_axis, c_timeout, c_last, mb, db, m_nxt, d_nxt, m_seen,
+                d_seen):  # pragma: no cover - compiled
     """Plan the ``k`` cycles between the SYNC times ``times`` ((k + 1,) s; the last one the end
     of the last cycle). Returns how many may run before a supervision acts; fills, for those:
 
@@ -44,7 +49,9 @@ def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_
       from ``m_next`` s, NaN: at the first SYNC), ``m_nxt`` (k,) its next due time after SYNC j;
     * ``db`` (k, n) bool: axis i's drive sends its heartbeat at the end of cycle j (every
       ``d_period[i]`` s, ≤ 0: none, from ``d_next[i]``; ``d_on[i]`` False: due but silent),
-      ``d_nxt`` (k, n) its next due time after cycle j.
+      ``d_nxt`` (k, n) its next due time after cycle j;
+    * ``m_seen`` (k,), ``d_seen`` (k, n): the time of the last of those heartbeats up to
+      cycle j (NaN: none yet in the block).
 
     The supervisions: the master's consumer (time-out ``m_timeout`` s) of each drive's
     heartbeat, last seen at ``m_last[i]`` s (NaN: not yet; updated in place with the block's
@@ -54,6 +61,8 @@ def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_
     k = times.shape[0] - 1
     n = d_period.shape[0]
     nxt = m_next
+    m_cur = math.nan
+    d_cur = np.full(n, math.nan)
     for j in range(k):
         t = times[j]
         after = times[j + 1]
@@ -70,6 +79,9 @@ def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_
                 mb[j] = True
                 nxt = max(nxt, t - 1e-9) + m_period
         m_nxt[j] = nxt
+        if mb[j]:
+            m_cur = t
+        m_seen[j] = m_cur
         # the drives' supervision at the end of the cycle: SYNC gap, master's heartbeat
         for i in range(n):
             if after - t > sync_timeout[i] + 1e-12:
@@ -90,5 +102,7 @@ def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_
                         d_next[i] += p
                     if d_on[i]:
                         m_last[i] = after
+                        d_cur[i] = after
             d_nxt[j, i] = d_next[i]
+            d_seen[j, i] = d_cur[i]
     return k

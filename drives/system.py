@@ -4,9 +4,11 @@ supervision, true-state read-out and fault injection (API.md)."""
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from operator import le
+from itertools import repeat
+from operator import le, setitem
 
 import can
 import numpy as np
@@ -70,8 +72,7 @@ _AX_STATIC = ((kernel.AX_OFFSET, (0x60B0, 0)), (kernel.AX_LO, (0x607D, 1)),
 _AX_STORED = ((kernel.AX_TARGET, _TARGET), (kernel.AX_TQ_OFF, (0x60B2, 0)),
               (kernel.AX_V_OFF, (0x60B1, 0)), (kernel.AX_T_TARGET, (0x6071, 0)))
 # the set-point rows a block hands back to the loops
-_SP_BACK = tuple((name, kernel.SP_NAMES.index(name))
-                 for name in ("p_prev", "t_off", "v_off", "t_target"))
+_SP_BACK = [kernel.SP_NAMES.index(name) for name in ("p_prev", "t_off", "v_off", "t_target")]
 STOP_TIMEOUT_S = 0.5  # a quick stop / fault reaction closes the brake after this at the latest
 
 
@@ -375,9 +376,9 @@ class DriveSystem:
         lost (fault injection), no RPDO length error is pending, no auto-advance."""
         if not self.direct_static or self.auto_advance:
             return False
-        for node in self.nodes:
-            if not node.alive or node.nmt_state is not _OP or node.rpdo_length_errors:
-                return False
+        if not all([node.alive and node.nmt_state is _OP and not node.rpdo_length_errors
+                    for node in self.nodes]):
+            return False
         return not any([pdo.drop for _, pdo in self._direct_tpdos])
 
     def direct_tpdo_layout(self) -> list[tuple[int, int, str, bool]]:
@@ -783,6 +784,11 @@ class DriveSystem:
                 writes.append((node.i, pdo))
                 for idx, k in enumerate(pdo.keys):
                     refs.setdefault(k, []).append((node.i, pdo, idx))
+        # (the common layout: each node one valid RPDO, all alike: gathered and stored by zips)
+        uniform = [pdo for _, pdo in writes]
+        if len(uniform) != len(nodes) or [i for i, _ in writes] != list(range(len(nodes))) \
+                or len({pdo.keys for pdo in uniform}) != 1:
+            uniform = None
         vals = [node.values for node in nodes]
         rated = [node.rated for node in nodes]
         n = len(nodes)
@@ -798,7 +804,10 @@ class DriveSystem:
         factor = self.sync_watch.factor
         consumers = [(node.i, entry[0], entry[1]) for node in nodes for entry in node.consumers]
         statics = self._steady = _SteadyStatics(
-            key, ok, targets, all(v[_PERIOD] for v in vals), tuple(checks), tuple(writes), refs,
+            key, ok, targets, all(v[_PERIOD] for v in vals), tuple(pdo for pdo, _ in checks),
+            tuple((pdo, at) for pdo, at in checks if at >= 0), tuple(writes), refs,
+            None if uniform is None else tuple(uniform),
+            [entry for node in nodes for entry in node.consumers],
             round(vals[0][_PERIOD] * 1e-6 / self.h), ax,
             np.array([node.hb_period for node in nodes], dtype=float),
             np.array([factor * v[_PERIOD] * 1e-6 for v in vals], dtype=float),
@@ -828,16 +837,13 @@ class DriveSystem:
             return False
         if not self.direct_ready():
             return False
-        for node in self.nodes:
-            memo = node._cw_memo
-            if node.state is not _OE or memo is None or memo[1] != cw \
-                    or memo[0] is not node.state or memo[2] != node.prev_cw:
-                return False
-        for pdo, at in statics.checks:
-            pending = pdo.pending
-            if pending is None or (at >= 0 and pending[at] != cw):
-                return False
-        return True
+        # (the controlword evaluated last with this one, in this state, changed nothing)
+        if not all([node.state is _OE and node._cw_memo == (_OE, cw, node.prev_cw)
+                    for node in self.nodes]):
+            return False
+        if None in [pdo.pending for pdo in statics.rpdos]:
+            return False
+        return all([pdo.pending[at] == cw for pdo, at in statics.cw_at])
 
     def cycle_times(self, k: int) -> np.ndarray:
         """(k + 1,) s: the clock at the SYNCs of the next ``k`` cycles of the present period
@@ -863,7 +869,8 @@ class DriveSystem:
         k, n = len(times) - 1, len(nodes)
         mb = np.zeros(k, dtype=np.bool_)
         db = np.zeros((k, n), dtype=np.bool_)
-        m_nxt, d_nxt = np.empty(k), np.empty((k, n))
+        m_nxt, d_nxt, m_seen, d_seen = np.empty(k), np.empty((k, n)), np.empty(k), \
+            np.empty((k, n))
         c_last = [math.nan if entry[2] is None else entry[2]
                   for node in nodes for entry in node.consumers]
         limit = plan_cycles(
@@ -872,8 +879,8 @@ class DriveSystem:
             np.array([node.hb_next for node in nodes], dtype=float),
             np.array([node.heartbeat_enabled and node.alive for node in nodes], dtype=np.bool_),
             statics.sync_timeout, statics.c_axis, statics.c_timeout,
-            np.array(c_last, dtype=float), mb, db, m_nxt, d_nxt)
-        return BlockPlan(int(limit), mb, db, m_nxt, d_nxt)
+            np.array(c_last, dtype=float), mb, db, m_nxt, d_nxt, m_seen, d_seen)
+        return BlockPlan(int(limit), mb, db, m_nxt, d_nxt, m_seen, d_seen)
 
     def run_steady(self, k: int, times: np.ndarray, sent: dict, plan: BlockPlan,
                    costs: np.ndarray, n_tpdo: int, n_rpdo: int,
@@ -905,16 +912,23 @@ class DriveSystem:
         vals = [node.values for node in nodes]
         ax = statics.ax.copy()
         for row, key in _AX_STORED:
-            ax[row] = [v[key] for v in vals]
+            if key in sent:  # (the kernel compares a latched value with the stored one)
+                ax[row] = [v[key] for v in vals]
         ax[kernel.AX_CLAMPED] = [node.pos_clamped for node in nodes]
         rx = np.zeros((k, kernel.N_RX, n))
         cfg = np.zeros(kernel.N_CFG)
         # the values latched at each SYNC: what is pending now, then the block's own
         pending = {}
+        uniform = statics.uniform
         for key in sent:
-            now = pending[key] = np.empty(n, dtype=np.int64)
-            for i, pdo, idx in statics.refs.get(key, ()):
-                now[i] = pdo.pending[idx]
+            if uniform is not None and key in uniform[0].keys:
+                at = uniform[0].keys.index(key)
+                now = pending[key] = [pdo.pending[at] for pdo in uniform]
+            else:
+                now = np.empty(n, dtype=np.int64)
+                for i, pdo, idx in statics.refs.get(key, ()):
+                    now[i] = pdo.pending[idx]
+                now = pending[key] = now.tolist()
             row = _STEADY_KEYS[key]
             if row is not None:
                 rx[0, row] = now
@@ -934,31 +948,30 @@ class DriveSystem:
         tripped = bool(cfg[kernel.CFG_TRIPPED])
         # --- what the Python path leaves in the objects after ``done`` cycles
         plant.q, plant.qd, plant.qdd = q, qd, qdd
-        for name, row in _SP_BACK:
-            getattr(lp, name)[:] = sp[row]
+        lp.sp[_SP_BACK] = sp[_SP_BACK]
         if mode == 8:
-            lp.p_target = [int(t) for t in sp[kernel.SP_P_TARGET]]
-        for node, clamped in zip(nodes, ax[kernel.AX_CLAMPED].tolist(), strict=True):
-            node.pos_clamped = bool(clamped)
+            lp.p_target = [int(t) for t in sp[kernel.SP_P_TARGET].tolist()]
+        # (attributes and objects of all nodes set by C-level loops: map over the nodes)
+        _each(setattr, nodes, repeat("pos_clamped"), map(bool, ax[kernel.AX_CLAMPED].tolist()))
         # (the last latched values: what was pending for a one-cycle block, else the block's)
+        last = {}
         for key, now in pending.items():
-            latched = now if done == 1 else np.asarray(sent[key][done - 2], dtype=np.int64)
-            for v, value in zip(vals, latched.tolist(), strict=True):
-                v[key] = value
-        last = {key: np.asarray(rows[done - 1], dtype=np.int64).tolist()
-                for key, rows in sent.items()}
-        for i, pdo in statics.writes:
-            pdo.pending = tuple([last[key][i] for key in pdo.keys])
-        beats = np.flatnonzero(plan.master_beats[:done])
-        if len(beats):  # the master's last heartbeat in the block
-            seen = float(times[beats[-1]])
-            for node in nodes:
-                for entry in node.consumers:
-                    entry[2] = seen
+            rows = sent[key][max(done - 2, 0):done]
+            rows = (rows if rows.dtype == np.int64 else rows.astype(np.int64)).tolist()
+            _each(setitem, vals, repeat(key), now if done == 1 else rows[0])
+            last[key] = rows[-1]
+        if uniform is not None:
+            _each(setattr, uniform, repeat("pending"),
+                  zip(*[last[key] for key in uniform[0].keys], strict=True))
+        else:
+            for i, pdo in statics.writes:
+                pdo.pending = tuple([last[key][i] for key in pdo.keys])
+        seen = float(plan.master_seen[done - 1])  # the master's last heartbeat in the block
+        if seen == seen and statics.entries:  # (NaN: none)
+            _each(setitem, statics.entries, repeat(2), repeat(seen))
         ran = done - 1 - tripped  # (the supervision of a tripped cycle is still to run)
         if ran >= 0:
-            for node, nxt in zip(nodes, plan.drive_next[ran].tolist(), strict=True):
-                node.hb_next = nxt
+            _each(setattr, nodes, repeat("hb_next"), plan.drive_next[ran].tolist())
         self.sync_watch.seen_all(self._node_ids, float(times[done - 1]))
         self.tau_joint = tx[done - 1, kernel.TX_TAU].copy()
         self._steps += done * m
@@ -979,14 +992,22 @@ class DriveSystem:
         return list(zip(*[cols[_STEADY_COLUMNS[c]] for c in self._direct_zip], strict=True))
 
 
+def _each(func, *iterables) -> None:
+    """``func`` over ``iterables`` zipped, for its effect (a C-level loop)."""
+    deque(map(func, *iterables), maxlen=0)
+
+
 @dataclass(frozen=True)
 class _SteadyStatics:
     """The block path's view of the configuration (:meth:`DriveSystem._steady_statics`, valid
     for ``key``): ``ok`` every node's RPDOs map set-points the kernel takes, each once, and its
     TPDO computed objects it gives; ``targets`` some node maps the CSP target; ``periods``
-    every node has a communication cycle period; ``checks`` (RPDO, index of the controlword
-    in it or -1) of every valid RPDO; ``writes`` (axis, RPDO) of the same; ``refs`` object key
-    → [(axis, RPDO, index)]: where the nodes' RPDOs carry it; ``steps`` inner steps per cycle;
+    every node has a communication cycle period; ``rpdos`` every valid RPDO, ``cw_at`` (RPDO,
+    index of the controlword in it) of those that map it; ``writes`` (axis, RPDO) of every
+    valid RPDO; ``refs`` object key → [(axis, RPDO, index)]: where the nodes' RPDOs carry it;
+    ``uniform`` each node's one valid RPDO (node order) when all map the same objects, else
+    None; ``entries`` every heartbeat-consumer entry (the nodes' lists, node order);
+    ``steps`` inner steps per cycle;
     ``ax`` (N_AX, n) the kernel's constant rows; ``hb_period`` (n,) s the drives' heartbeat
     periods, ``sync_timeout`` (n,) s their SYNC time-outs; ``producers`` the nodes whose
     heartbeats the drives consume, ``c_axis``, ``c_timeout`` (entries,) each consumer entry's
@@ -996,9 +1017,12 @@ class _SteadyStatics:
     ok: bool
     targets: bool
     periods: bool
-    checks: tuple
+    rpdos: tuple
+    cw_at: tuple
     writes: tuple
     refs: dict
+    uniform: tuple | None
+    entries: list
     steps: int
     ax: np.ndarray
     hb_period: np.ndarray

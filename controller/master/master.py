@@ -812,36 +812,32 @@ class CanopenMaster:
         self._block_costs = (link, costs)
         return costs
 
-    def steady_sent(self, position: np.ndarray, torque: np.ndarray,
-                    velocity: np.ndarray) -> tuple[dict, int]:
+    def steady_sent(self, position: np.ndarray, torque: np.ndarray | None = None,
+                    velocity: np.ndarray | None = None) -> tuple[dict, int]:
         """The RPDO values of a block of cycles in RUNNING, as :meth:`prepare` and the direct
         transmit hand them over: object key → (k, n) ints, from the commands' ``position`` rad,
-        ``torque`` N·m and ``velocity`` rad/s offsets ((k, n) each), and how many leading rows
-        the frames could carry (finite, INTEGER32 fields in range)."""
+        ``torque`` N·m and ``velocity`` rad/s offsets ((k, n) each; None: zeros), and how many
+        leading rows the frames could carry (finite, INTEGER32 fields in range)."""
         cpr = self.scaling.counts_per_rad
         k = len(position)
         used = self._tx_fields
         zeros = np.zeros((k, self.n), dtype=np.int64)
         fields = {"cw": np.full((k, self.n), self._cw_enable[0], dtype=np.int64)}
-        good = np.ones(k, dtype=bool)
+        good = k
         if "position" in used:
-            raw = np.rint(position * cpr)
-            ok = (np.abs(raw) <= 2147483647).all(axis=1)  # (False for NaN and inf as well)
-            good &= ok
-            fields["position"] = _finite_or_zero(raw, ok).astype(np.int64)
-        if "torque" in used or "torque_offset" in used:
+            fields["position"], good = _counts(np.rint(position * cpr), good)
+        if torque is not None and ("torque" in used or "torque_offset" in used):
             raw = np.rint(torque * self._permille_per_nm)
-            ok = np.isfinite(raw).all(axis=1)
-            good &= ok
-            tq = np.minimum(np.maximum(_finite_or_zero(raw, ok), -32768.0), 32767.0)
+            if not np.isfinite(raw).all():
+                rows = np.isfinite(raw).all(axis=1)
+                good = min(good, int(np.argmin(rows)))
+                raw = np.where(np.isfinite(raw), raw, 0)
+            tq = np.minimum(np.maximum(raw, -32768.0), 32767.0)
             fields["torque"] = fields["torque_offset"] = tq.astype(np.int64)
-        if "velocity_offset" in used:
-            raw = np.rint(velocity * cpr)
-            ok = (np.abs(raw) <= 2147483647).all(axis=1)
-            good &= ok
-            fields["velocity_offset"] = _finite_or_zero(raw, ok).astype(np.int64)
+        if velocity is not None and "velocity_offset" in used:
+            fields["velocity_offset"], good = _counts(np.rint(velocity * cpr), good)
         sent = {key: fields.get(name, zeros) for name, key in self._rpdo_keys.items()}
-        return sent, k if good.all() else int(np.argmin(good))
+        return sent, good
 
     def steady_key(self, field: str) -> tuple[int, int]:
         """The object (index, sub) the RPDO field ``field`` (``"torque"``, ...) maps."""
@@ -882,10 +878,10 @@ class CanopenMaster:
         if self.config.torque_mode:
             qd = velocities / sc.counts_per_rad
         else:
-            prev = np.zeros((1, self.n)) if self._prev_q is None else self._prev_q[None, :]
-            qd = np.diff(np.concatenate([prev, q]), axis=0) / self.config.cycle_s
-            if self._prev_q is None:
-                qd[0] = 0.0
+            # (each cycle's (q - previous q) / period, as feedback() computes it)
+            qd = np.empty_like(q)
+            qd[1:] = (q[1:] - q[:-1]) / self.config.cycle_s
+            qd[0] = 0.0 if self._prev_q is None else (q[0] - self._prev_q) / self.config.cycle_s
         tau = np.zeros_like(q) if img["torque"] is self._unmapped else \
             torques * sc.nm_per_permille
         self._prev_q = q[-1].copy()
@@ -925,9 +921,15 @@ class CanopenMaster:
 _decode_state = functools.lru_cache(maxsize=1024)(decode_state)
 
 
-def _finite_or_zero(raw: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """``raw`` with its non-finite values 0 (``ok`` (k,): the rows known to be finite)."""
-    return raw if ok.all() else np.where(np.isfinite(raw), raw, 0)
+def _counts(raw: np.ndarray, good: int) -> tuple[np.ndarray, int]:
+    """INTEGER32 increments of the rounded values ``raw`` (k, n) (0 where not finite) and the
+    leading rows, at most ``good``, in which all are finite and in range."""
+    if np.abs(raw).max() <= 2147483647:  # (the usual case; False with a NaN as well)
+        return raw.astype(np.int64), good
+    rows = (np.abs(raw) <= 2147483647).all(axis=1)  # (False for NaN and inf)
+    if not rows.all():
+        good = min(good, int(np.argmin(rows)))
+    return np.where(np.isfinite(raw), raw, 0).astype(np.int64), good
 
 
 def _message(cob_id: int, data: bytes, fd: bool) -> can.Message:

@@ -75,13 +75,15 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     fused = None
     if inside:  # the law runs in the loop: its torques and their RPDO values come out of it
         taus = np.zeros((k, ref_cmd.q.shape[1]))
-        sent, _ = master.steady_sent(ref_pos[:k], taus, taus)
+        sent, _ = master.steady_sent(ref_pos[:k])  # (the torques: zeros until the loop)
         key = master.steady_key("torque")
         sent[key] = np.zeros(sent[key].shape)
         fused = _fused(sim, ref_cmd, k, taus, sent[key])
     else:  # the commands of the cycles that may run, encoded as the master would send them
         taus, velocity = _commands(servo, ref_cmd, k)
-        sent, good = master.steady_sent(ref_pos[:k], taus, velocity)
+        zero = type(servo) is DecentralizedLaw  # (no offsets: zeros, as the master encodes them)
+        sent, good = master.steady_sent(ref_pos[:k], None if zero else taus,
+                                        None if zero else velocity)
         if good < 1:
             return None
         k = good
@@ -95,7 +97,7 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     answer = system.steady_answer(tx[done - 1])
     q, qd, _ = master.steady_commit(
         link, done, times[:done], tx[:, kernel.TX_POS], tx[:, kernel.TX_VEL],
-        tx[:, kernel.TX_TQ], answer, stamp, _last_beats(master, plan, times, done - tripped),
+        tx[:, kernel.TX_TQ], answer, stamp, _last_beats(master, plan, done - tripped),
         float(plan.master_next[done - 1]))
     if tripped:  # the last cycle's supervision, in Python (a fault, EMCY, heartbeats...)
         system.supervise_after()
@@ -107,16 +109,13 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
                        spent)
 
 
-def _last_beats(master: object, plan: object, times: np.ndarray, ran: int) -> list:
+def _last_beats(master: object, plan: object, ran: int) -> list:
     """(node, s) of the last heartbeat each drive sent in the first ``ran`` cycles of
-    ``plan`` (at the ends of cycles: ``times[j + 1]``), for the nodes that sent one."""
-    beats = plan.drive_beats[:ran]
-    if not ran or not beats.any():
+    ``plan``, for the nodes that sent one."""
+    if not ran:
         return []
-    sent = beats.any(axis=0).tolist()
-    last = (ran - np.argmax(beats[::-1], axis=0)).tolist()  # (index into times: j + 1)
-    return [(node, float(times[j])) for node, s, j in zip(master.config.node_ids, sent, last,
-                                                           strict=True) if s]
+    seen = plan.drive_seen[ran - 1].tolist()
+    return [(node, t) for node, t in zip(master.config.node_ids, seen, strict=True) if t == t]
 
 
 def _commands(servo: object, ref_cmd: object, k: int) -> tuple[np.ndarray, np.ndarray]:
