@@ -67,6 +67,19 @@ def _restricted(cob: int) -> bool:
     )
 
 
+def _tpdo_needs(tpdos: list[Pdo]) -> frozenset:
+    """The computed objects the SYNC path must refresh for ``tpdos`` besides statusword and
+    position actual."""
+    return frozenset(key for p in tpdos if p.valid for key in p.keys
+                     if key in DYNAMIC and key not in ((0x6041, 0), (0x6064, 0)))
+
+
+def _pristine(pdo: Pdo) -> bool:
+    """``pdo`` holds the runtime state a fresh compile gives it (a TPDO's ``drop`` is kept)."""
+    return pdo.sync_count == 0 and pdo.last_data is None and pdo.last_sent == -1e9 \
+        and pdo.pending is None and (pdo.tpdo or pdo.drop == 0)
+
+
 class DriveNode:
     """A CiA 402 servo drive with node id ``node_id`` driving axis ``axis`` of ``system``."""
 
@@ -179,12 +192,33 @@ class DriveNode:
         for p in self.tpdos:
             if p.number in old:
                 p.drop = old[p.number].drop
-        # computed objects the SYNC path must refresh besides statusword and position actual
-        self.tpdo_needs = frozenset(
-            key for p in self.tpdos if p.valid for key in p.keys
-            if key in DYNAMIC and key not in ((0x6041, 0), (0x6064, 0))
-        ) or frozenset()
+        self.tpdo_needs = _tpdo_needs(self.tpdos)
         self.system.rebuild_dispatch()
+
+    def _recompile_pdo(self, tpdo: bool, number: int) -> None:
+        """PDO ``number`` rebuilt after a write to its parameters, with what
+        :meth:`compile_pdos` would leave: when the other PDOs are pristine (unused since
+        compiled, so that a recompile would give them the same state) only this one, and the
+        dispatch rebuilt only when the PDO is or was valid (an invalid PDO is nowhere in it).
+        The SDO configuration at start-up writes about 30 PDO parameters per node: this keeps
+        it from recompiling 8 PDOs and relinking the whole bus at each."""
+        index = number - 1
+        pdos = self.tpdos if tpdo else self.rpdos
+        others = [p for p in self.rpdos + self.tpdos if p is not pdos[index]]
+        if not all(_pristine(p) for p in others):
+            self.compile_pdos()
+            return
+        values = self.values
+        old = pdos[index]
+        new = compile_pdo(number, tpdo, lambda i, s: values[(i, s)], self._dtype)
+        if tpdo:
+            new.drop = old.drop
+            self.tpdos = [new if k == index else p for k, p in enumerate(self.tpdos)]
+            self.tpdo_needs = _tpdo_needs(self.tpdos)
+        else:
+            self.rpdos = [new if k == index else p for k, p in enumerate(self.rpdos)]
+        if old.valid or new.valid:
+            self.system.rebuild_dispatch()
 
     def _dtype(self, index: int, sub: int) -> int:
         return self.meta[(index, sub)].data_type
@@ -345,8 +379,8 @@ class DriveNode:
         elif index == 0x1003 and sub == 0:
             for k in range(1, 9):
                 v[(0x1003, k)] = 0
-        elif pdo_index(index) is not None:
-            self.compile_pdos()
+        elif (pdo := pdo_index(index)) is not None:
+            self._recompile_pdo(pdo[0], pdo[2])
 
     def new_position_target(self) -> None:
         """0x607A or 0x60B0 was written: clamp to the software limits, start a new

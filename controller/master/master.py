@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import can
 import canopen
 import numpy as np
-from canopen.sdo import SdoVariable
+from canopen.sdo import SdoClient, SdoVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 from vrc.controller.master.errors import BootError, ConfigurationError
 from vrc.controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, build_images
@@ -184,13 +184,16 @@ class CanopenMaster:
                            for e in layout.entries if e.name}
         self._block_costs: tuple | None = None
         # canopen network for SDO only; frames reach it through our receive hook.
+        # (one SDO client per node, not a whole canopen.RemoteNode: the master handles the
+        # node's heartbeats, EMCY and PDOs itself, and a RemoteNode's PDO maps cost start-up)
         self.network = canopen.Network(bus)
-        self.nodes: dict[int, canopen.RemoteNode] = {}
+        self.sdo_clients: dict[int, SdoClient] = {}
         for node in config.node_ids:
-            remote = canopen.RemoteNode(node, load_od(node))  # the EDS parsed once per process
-            remote.sdo.RESPONSE_TIMEOUT = 0.3
-            self.network.add_node(remote)
-            self.nodes[node] = remote
+            client = SdoClient(0x600 + node, 0x580 + node, load_od(node))  # (EDS parsed once)
+            client.RESPONSE_TIMEOUT = 0.3
+            client.network = self.network
+            self.network.subscribe(client.tx_cobid, client.on_response)
+            self.sdo_clients[node] = client
         self._notifier: can.Notifier | None = None
         self._drives = None  # in-process drives for the direct exchange (attach_drives)
         self._link: _DirectLink | None = None
@@ -379,7 +382,7 @@ class CanopenMaster:
 
     def _write(self, node: int, index: int, sub: int, value: int) -> None:
         try:
-            var = self.nodes[node].sdo[index]
+            var = self.sdo_clients[node][index]
             var = var[sub] if not isinstance(var, SdoVariable) else var
             var.raw = value
         except SdoAbortedError as exc:
@@ -392,7 +395,7 @@ class CanopenMaster:
 
     def _read(self, node: int, index: int, sub: int) -> int:
         try:
-            var = self.nodes[node].sdo[index]
+            var = self.sdo_clients[node][index]
             var = var[sub] if not isinstance(var, SdoVariable) else var
             return int(var.raw)
         except SdoAbortedError as exc:
