@@ -28,6 +28,8 @@ class BlockPlan:
 
 
     limit: int
+    #: (k + 1,) s: the clock at the SYNCs of the cycles and at the end of the last
+    times: np.ndarray
     master_beats: np.ndarray
     drive_beats: np.ndarray
     master_next: np.ndarray
@@ -39,11 +41,13 @@ class BlockPlan:
 
 
 @njit(cache=True, nogil=True)
-def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_on,
+def plan_cycles(steps, m, h, times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_on,
                 sync_timeout, c_axis, c_timeout, c_last, mb, db, m_nxt, d_nxt, m_seen,
                 d_seen):  # pragma: no cover - compiled
-    """Plan the ``k`` cycles between the SYNC times ``times`` ((k + 1,) s; the last one the end
-    of the last cycle). Returns how many may run before a supervision acts; fills, for those:
+    """Plan the ``k`` cycles of ``m`` inner steps of ``h`` s from inner step ``steps`` on: their
+    SYNC times into ``times`` ((k + 1,) s, the last one the end of the last cycle: the values
+    ``DriveSystem.advance`` sets, ``(steps + j·m)·h``). Returns how many may run before a
+    supervision acts; fills, for those:
 
     * ``mb`` (k,) bool: the master sends its heartbeat at SYNC j (every ``m_period`` s, > 0,
       from ``m_next`` s, NaN: at the first SYNC), ``m_nxt`` (k,) its next due time after SYNC j;
@@ -60,6 +64,8 @@ def plan_cycles(times, m_period, m_next, m_last, m_timeout, d_period, d_next, d_
     each drive's SYNC time-out ``sync_timeout[i]`` s against the cycle's length."""
     k = times.shape[0] - 1
     n = d_period.shape[0]
+    for j in range(k + 1):
+        times[j] = (steps + j * m) * h
     nxt = m_next
     m_cur = math.nan
     d_cur = np.full(n, math.nan)

@@ -851,10 +851,10 @@ class DriveSystem:
         m = self._steady_statics().steps
         return (self._steps + np.arange(k + 1, dtype=np.int64) * m) * self.h
 
-    def plan_block(self, times: np.ndarray, master_period: float, master_next: float,
+    def plan_block(self, k: int, master_period: float, master_next: float,
                    master_last: np.ndarray, master_timeout: float,
                    master_node: int) -> BlockPlan | None:
-        """The heartbeats of the cycles between ``times`` ((k + 1,) s, :meth:`cycle_times`) and
+        """The clock (:meth:`cycle_times`) and the heartbeats of the next ``k`` cycles, and
         how many may run as a block before a supervision acts (:func:`vrc.drives.plan.
         plan_cycles`): the drives' own (their heartbeat producers, their consumers of the
         master's heartbeat, their SYNC time-out) and the master's as it tells them: node
@@ -866,7 +866,8 @@ class DriveSystem:
         statics = self._steady_statics()
         if statics.producers and statics.producers != {master_node}:
             return None
-        k, n = len(times) - 1, len(nodes)
+        n = len(nodes)
+        times = np.empty(k + 1)
         mb = np.zeros(k, dtype=np.bool_)
         db = np.zeros((k, n), dtype=np.bool_)
         m_nxt, d_nxt, m_seen, d_seen = np.empty(k), np.empty((k, n)), np.empty(k), \
@@ -874,13 +875,14 @@ class DriveSystem:
         c_last = [math.nan if entry[2] is None else entry[2]
                   for node in nodes for entry in node.consumers]
         limit = plan_cycles(
-            times, float(master_period), float(master_next), np.array(master_last, dtype=float),
+            self._steps, statics.steps, self.h, times, float(master_period),
+            float(master_next), np.array(master_last, dtype=float),
             float(master_timeout), statics.hb_period,
             np.array([node.hb_next for node in nodes], dtype=float),
             np.array([node.heartbeat_enabled and node.alive for node in nodes], dtype=np.bool_),
             statics.sync_timeout, statics.c_axis, statics.c_timeout,
             np.array(c_last, dtype=float), mb, db, m_nxt, d_nxt, m_seen, d_seen)
-        return BlockPlan(int(limit), mb, db, m_nxt, d_nxt, m_seen, d_seen)
+        return BlockPlan(int(limit), times, mb, db, m_nxt, d_nxt, m_seen, d_seen)
 
     def run_steady(self, k: int, times: np.ndarray, sent: dict, plan: BlockPlan,
                    costs: np.ndarray, n_tpdo: int, n_rpdo: int,

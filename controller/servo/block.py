@@ -66,12 +66,11 @@ def run_steady_block(sim: object, ref_cmd: object, ref_pos: np.ndarray) -> Stead
     if link is None:
         return None
     k = len(ref_cmd)
-    times = system.cycle_times(k)
-    plan = system.plan_block(times, *master.heartbeat_inputs())
+    plan = system.plan_block(k, *master.heartbeat_inputs())
     if plan is None or plan.limit < 1:
         return None
     c0 = time.perf_counter()
-    k = plan.limit
+    k, times = plan.limit, plan.times
     fused = None
     if inside:  # the law runs in the loop: its torques and their RPDO values come out of it
         taus = np.zeros((k, ref_cmd.q.shape[1]))
