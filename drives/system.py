@@ -529,8 +529,12 @@ class DriveSystem:
         # for all axes in one go.
         if _C_VEL in needed:
             counts = np.rint(self.plant.qd * lp.prm[kernel.PRM_KC])
-            cols[_C_VEL] = np.minimum(np.maximum(counts, _I32_MIN), _I32_MAX).astype(
-                np.int64).tolist()
+            values = counts.tolist()
+            if all([_I32_MIN <= c <= _I32_MAX for c in values]):  # (no clamping: ints as they are)
+                cols[_C_VEL] = [int(c) for c in values]
+            else:  # (out of range or NaN: numpy's clamp and conversion, as always)
+                cols[_C_VEL] = np.minimum(np.maximum(counts, _I32_MIN), _I32_MAX).astype(
+                    np.int64).tolist()
         if _C_TQ in needed or _C_TQ_DEM in needed:
             rated = [node.rated for node in self.nodes]
             if rated != self._rated:  # ‰ per motor N·m, recomputed when a rating changes
@@ -539,8 +543,12 @@ class DriveSystem:
             for code, row in ((_C_TQ, kernel.ST_TAU_M), (_C_TQ_DEM, kernel.ST_TAU_CMD)):
                 if code in needed:
                     permille = np.rint(lp.st[row] * self._permille)
-                    cols[code] = np.minimum(np.maximum(permille, -32768.0), 32767.0).astype(
-                        np.int64).tolist()
+                    values = permille.tolist()
+                    if all([-32768.0 <= c <= 32767.0 for c in values]):
+                        cols[code] = [int(c) for c in values]
+                    else:
+                        cols[code] = np.minimum(np.maximum(permille, -32768.0), 32767.0).astype(
+                            np.int64).tolist()
         if _C_DEM in needed or _C_FE in needed:
             dem = cols[_C_DEM] = [round(d) for d in p_dem]
             cols[_C_FE] = [d - p if m == 8 else 0 for d, p, m in zip(dem, pos, mode, strict=True)]
