@@ -56,11 +56,12 @@ def mode_from_env() -> KernelMode:
 
 def entry_kernels(law: str) -> list:
     """The compiled functions a lock-step run of ``law`` (a ``--control`` value) calls from
-    Python: the drives' whole-cycle, held and step kernels, and for the torque laws the fused
-    torque loop and the law's own kernel (the functions they call are linked into them)."""
-    from vrc.drives import kernel
+    Python: the drives' whole-cycle, held and step kernels, the block planner, and for the
+    torque laws the fused torque loop and the law's own kernel (the functions they call are
+    linked into them)."""
+    from vrc.drives import kernel, plan
 
-    kernels = [kernel.run_cycles, kernel.run_held, kernel.drive_step]
+    kernels = [kernel.run_cycles, kernel.run_held, kernel.drive_step, plan.plan_cycles]
     if law in ("computed-torque", "pd-gravity"):
         from vrc.controller.servo import block_kernel, law_kernels
 
