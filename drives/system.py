@@ -63,10 +63,6 @@ _STEADY_KEYS = {(0x6040, 0): None, (0x607A, 0): kernel.RX_TARGET, (0x60B2, 0): k
 _STEADY_COLUMNS = {_C_SW: kernel.TX_SW, _C_POS: kernel.TX_POS, _C_VEL: kernel.TX_VEL,
                    _C_TQ: kernel.TX_TQ}
 _CW, _TARGET, _PERIOD = (0x6040, 0), (0x607A, 0), (0x1006, 0)
-_OFFSET, _LIMIT_LO, _LIMIT_HI = (0x60B0, 0), (0x607D, 1), (0x607D, 2)
-_T_TARGET_KEY, _TQ_OFF_KEY, _V_OFF_KEY = (0x6071, 0), (0x60B2, 0), (0x60B1, 0)
-# the RPDO objects DriveSystem._latch_uniform latches (no side effect beyond the axis' loop)
-_LATCH_KEYS = frozenset({_CW, _TARGET, _T_TARGET_KEY, _TQ_OFF_KEY, _V_OFF_KEY})
 # the RPDO rows that tell the kernel an object is mapped (cfg flags)
 _RX_FLAGS = {kernel.RX_TQ_OFF: kernel.CFG_TQ_OFF, kernel.RX_V_OFF: kernel.CFG_V_OFF,
              kernel.RX_T_TARGET: kernel.CFG_T_TARGET}
@@ -158,7 +154,6 @@ class DriveSystem:
         self._direct_plans: list = []
         self._direct_zip: tuple | None = None
         self._valid_rpdos: list = []
-        self._uniform_rx: tuple | None = None
         self._steady: _SteadyStatics | None = None
         #: counts the nodes' object writes that have side effects (DriveNode._after_write):
         #: the block path's cached configuration is derived again when it changes
@@ -259,13 +254,6 @@ class DriveSystem:
         # the valid RPDOs, the only ones a frame can leave pending (SYNC path)
         self._valid_rpdos = [(node, pdo) for node in self.nodes for pdo in node.rpdos
                              if pdo.valid]
-        # each node one valid RPDO (node order), all of the same set-points: latched all at once
-        pdos = [pdo for _, pdo in self._valid_rpdos]
-        keys = {pdo.keys for pdo in pdos}
-        self._uniform_rx = (pdos, pdos[0].keys) if (
-            [node for node, _ in self._valid_rpdos] == self.nodes and len(keys) == 1
-            and set(pdos[0].keys) <= _LATCH_KEYS
-            and len(set(pdos[0].keys)) == len(pdos[0].keys)) else None
         self.direct_static = (
             table.get(COB_SYNC) == [self._on_sync]
             and all(node.values[(0x1005, 0)] & 0x7FF == COB_SYNC for node in self.nodes)
@@ -436,62 +424,13 @@ class DriveSystem:
         from)."""
         if watch:
             self.sync_watch.seen(self.nodes, self.time)
-        uniform = self._uniform_rx
-        if uniform is None or not self._latch_uniform(*uniform):
-            apply = self._apply_rpdo
-            for node, pdo in self._valid_rpdos:
-                if pdo.pending is not None and node.nmt_state is _OP and node.alive:
-                    apply(node, pdo, pdo.pending)
-                    pdo.pending = None
+        apply = self._apply_rpdo
+        for node, pdo in self._valid_rpdos:
+            if pdo.pending is not None and node.nmt_state is _OP and node.alive:
+                apply(node, pdo, pdo.pending)
+                pdo.pending = None
         if refresh:
             self._refresh_all()
-
-    def _latch_uniform(self, pdos: list, keys: tuple) -> bool:
-        """:meth:`_apply_rpdo` of every node's pending RPDO (one each, all mapping ``keys``),
-        key by key across the nodes, when that ends the same as node by node: every node alive,
-        OPERATIONAL, with a pending RPDO, and a controlword that changes nothing (its memo:
-        the state machine is not evaluated, no frame is sent). False (nothing done) else."""
-        nodes = self.nodes
-        pending = [pdo.pending for pdo in pdos]
-        if None in pending or not all([node.alive and node.nmt_state is _OP for node in nodes]):
-            return False
-        columns = list(zip(*pending, strict=True))  # per key, every node's value
-        for key, col in zip(keys, columns, strict=True):
-            if key == _CW and not all([node._cw_memo == (node.state, cw, node.prev_cw)
-                                       for node, cw in zip(nodes, col, strict=True)]):
-                return False
-        vals = [node.values for node in nodes]
-        lp = self.loops
-        for key, col in zip(keys, columns, strict=True):
-            if key == _CW:
-                _each(setitem, vals, repeat(key), col)
-            elif key == _TARGET:  # DriveNode.new_position_target of every node
-                _each(setitem, vals, repeat(key), col)
-                targets, clamped = [], []
-                for value, v in zip(col, vals, strict=True):
-                    target = value + v[_OFFSET]
-                    lo, hi = v[_LIMIT_LO], v[_LIMIT_HI]
-                    out = lo < hi and not lo <= target <= hi
-                    targets.append(min(max(target, lo), hi) if out else target)
-                    clamped.append(out)
-                _each(setattr, nodes, repeat("pos_clamped"), clamped)
-                lp.p_prev[:] = lp.p_dem  # lp.latch(i) for every axis
-                lp.t_since[:] = 0.0
-                lp.p_target[:] = targets
-            else:  # an offset or the target torque: stored when changed (see _apply_rpdo)
-                for node, v, value in zip(nodes, vals, col, strict=True):
-                    if v[key] == value:
-                        continue
-                    v[key] = value
-                    i = node.i
-                    if key == _T_TARGET_KEY:
-                        lp.t_target[i] = value * node.rated / 1000.0
-                    elif key == _TQ_OFF_KEY:
-                        lp.t_off[i] = value * node.rated / 1000.0
-                    else:
-                        lp.v_off[i] = value * lp.cm[i]
-        _each(setattr, pdos, repeat("pending"), repeat(None, len(pdos)))
-        return True
 
     def _on_sync(self, msg: can.Message) -> None:
         if self.auto_advance:  # whole inner steps, whatever period the master configured

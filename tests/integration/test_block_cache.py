@@ -120,31 +120,3 @@ def test_the_cache_is_kept_while_nothing_changes_and_renewed_on_a_write(puma, re
         assert sim.system._steady.ax[kernel.AX_HI, 0] == node.values[(0x607D, 2)]
     finally:
         sim.close()
-
-
-@pytest.mark.parametrize("law", [ControlLaw.DECENTRALIZED, ControlLaw.COMPUTED_TORQUE])
-def test_the_drives_latch_all_axes_at_once_as_node_by_node(puma, reference, law):
-    """The SYNC's latch of every node's pending RPDO at once (DriveSystem._latch_uniform:
-    controlword, CSP target with the software-limit clamp, offsets, target torque) against the
-    node-by-node path (_apply_rpdo), cycle by cycle, joint 1's limits narrowed so that its
-    targets clamp: the same state after every cycle."""
-    from tests.integration.test_block_path import _assert_same_state, _narrow, _state
-
-    fast = _started(puma, reference, law, False)
-    slow = _started(puma, reference, law, False)
-    try:
-        assert fast.system._uniform_rx is not None
-        slow.system._uniform_rx = None  # (until the next relink: none below)
-        ref_cmd, ref_pos = _references(fast, reference, 40)
-        for j in range(40):
-            if j == 10:
-                _narrow(fast)
-                _narrow(slow)
-            for sim in (fast, slow):
-                sim.cycle(ref_cmd.row(j), type(ref_cmd.row(j))(ref_pos[j], ref_pos[j], ref_pos[j]))
-            _assert_same_state(_state(fast), _state(slow))
-        if law is ControlLaw.DECENTRALIZED:
-            assert fast.system.nodes[0].pos_clamped  # (the clamp was exercised)
-    finally:
-        fast.close()
-        slow.close()
