@@ -23,8 +23,6 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import reduce
-from operator import add
 from typing import Any
 
 import can
@@ -113,7 +111,6 @@ class LockstepChannel:
         self._cycle_bits = 0
         self._cycle_busy = 0.0
         self._time_cache: dict[tuple[int, bool, bool, bool], tuple[float, int]] = {}
-        self._splits: dict[tuple, tuple] = {}  # account(): costs → (durations, bits)
 
     # -- configuration ----------------------------------------------------------------------
     def configure_timing(self, timing: BusTiming | None) -> None:
@@ -242,16 +239,13 @@ class LockstepChannel:
             cursor = self._cursor if self._cursor > now else now
             if sync:
                 self._close_cycle(cursor)
-            split = self._splits.get(costs)
-            if split is None:  # (the durations apart, and the bits summed: ints, exact)
-                split = self._splits[costs] = (tuple(d for d, _ in costs),
-                                               sum(b for _, b in costs))
-            durations, bits = split
-            # the same additions, in the same order, as submit (reduce: a C-level loop)
-            self._cursor = reduce(add, durations, cursor)
-            self._cycle_busy = reduce(add, durations, self._cycle_busy)
-            self._cycle_bits += bits
-            cursor = self._cursor
+            busy, bits = self._cycle_busy, self._cycle_bits
+            for duration, size in costs:  # (the same additions, in the same order, as submit)
+                cursor += duration
+                busy += duration
+                bits += size
+            self._cursor = cursor
+            self._cycle_busy, self._cycle_bits = busy, bits
             self._cycle_frames += len(costs)
             return cursor
 

@@ -23,7 +23,6 @@ if TYPE_CHECKING:
     from vrc.drives.node import DriveNode
     from vrc.drives.pdo import Pdo
 
-_PERIOD, _OP = (0x1006, 0), NmtState.OPERATIONAL
 #: a SYNC is overdue after this many communication cycle periods (CANopenNode uses 1.5)
 SYNC_TIMEOUT_FACTOR = 1.5
 
@@ -51,12 +50,6 @@ class SyncWatch:
         """Fault every armed, OPERATIONAL node whose SYNC is overdue at ``now`` s."""
         last = self._last
         if not last:
-            return
-        factor = self.factor
-        # (the usual case, tested in one pass: every armed node a consumer and in time)
-        if all([(t := last.get(node.node_id)) is None or (
-                (period := node.values[_PERIOD]) and node.nmt_state is _OP and node.alive
-                and not now - t > factor * period * 1e-6 + 1e-12) for node in nodes]):
             return
         for node in nodes:
             t = last.get(node.node_id)
