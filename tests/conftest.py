@@ -7,3 +7,4 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("VRC_KERNELS", "compiled")
+os.environ["VRC_SERVER"] = "off"  # no warm server (controller/server/) unless a test starts one

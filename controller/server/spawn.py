@@ -1,0 +1,72 @@
+"""Start a warm server detached: its own session, no terminal, stdin from /dev/null, stdout and
+stderr to a log file beside its socket, the module path and environment of the process that
+starts it (the stamp is computed from both)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sys
+import time
+
+from vrc.controller.server import stamp
+
+#: s after which a ``.starting`` marker is taken for a start that died
+STARTING_STALE_S = 120.0
+_BOOT = ("import sys, json; sys.path[:] = json.loads(sys.argv[1]); "
+         "from vrc.controller.server.daemon import main; sys.exit(main(sys.argv[2:]))")
+
+
+def log_path(folder: str, key: str) -> str:
+    """The log file of the server of ``key``."""
+    return os.path.join(folder, f"{key}.log")
+
+
+def starting_path(folder: str, key: str) -> str:
+    """The marker that says a server of ``key`` is being started (removed once it listens)."""
+    return os.path.join(folder, f"{key}.starting")
+
+
+def start(folder: str, key: str) -> int | None:
+    """Start the server of stamp ``key`` in ``folder`` unless one is starting; its pid."""
+    marker = starting_path(folder, key)
+    try:
+        if time.time() - os.stat(marker).st_mtime < STARTING_STALE_S:
+            return None
+        os.unlink(marker)
+    except OSError:
+        pass
+    try:
+        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+    except OSError:
+        return None  # another process won the race
+    log = log_path(folder, key)
+    argv = [sys.executable, "-c", _BOOT, json.dumps(sys.path), "--socket",
+            stamp.socket_path(folder, key), "--stamp", key]
+    actions = [
+        (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
+        (os.POSIX_SPAWN_OPEN, 1, log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600),
+        (os.POSIX_SPAWN_DUP2, 1, 2),
+    ]
+    try:  # posix_spawn: vfork-like, cheap even from a process with numba's memory mapped
+        return os.posix_spawn(sys.executable, argv, dict(os.environ), file_actions=actions,
+                              setsid=True)
+    except OSError:
+        os.unlink(marker)
+        return None
+
+
+def wait_listening(path: str, timeout_s: float = 60.0) -> bool:
+    """Wait (polling, at most ``timeout_s``) until a server accepts on ``path``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            sock.connect(path)
+            return True
+        except OSError:
+            time.sleep(0.05)
+        finally:
+            sock.close()
+    return False

@@ -1,0 +1,297 @@
+"""The warm server (controller/server/): a run handed over to it is the run a fresh process
+gives — stdout, stderr, exit code and trace file byte for byte (wall-clock figures masked) —,
+signals reach it, a client that dies takes its run with it, and a server is only ever used by
+clients of the same files and environment.
+
+These tests start real servers (``vrc server start``) in a temporary ``XDG_RUNTIME_DIR`` and stop
+them in the fixture's finalizer; every wait is bounded, nothing asserts wall time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+VRC = str(Path(sys.executable).with_name("vrc"))
+SIX = "PROGRAM six\nVAR n : INTEGER\nBEGIN\n  n := 1\n  n := n + 1\nEND six\n"
+BAD = "PROGRAM bad\nBEGIN\n  n := 1\nEND bad\n"
+MOVE = ("PROGRAM mv\nVAR n : INTEGER\nBEGIN\n  n := 0\n  WHILE n < 3 DO\n    n := n + 1\n"
+        "    DELAY 10\n  ENDWHILE\nEND mv\n")
+FOREVER = "PROGRAM forever\nBEGIN\n  WHILE TRUE DO\n    DELAY 100\n  ENDWHILE\nEND forever\n"
+TIMEOUT = 180
+#: wall-clock figures of a summary (they differ between any two runs)
+_WALL = [re.compile(r'"wall_s": [0-9.e+-]+'), re.compile(r"wall [0-9.]+ s, [0-9.]+x")]
+
+pytestmark = pytest.mark.skipif(not Path(VRC).exists(), reason="no vrc console script")
+
+
+def _env(run_dir: Path, **extra: str) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "VRC_SERVER"}
+    env.update(XDG_RUNTIME_DIR=str(run_dir), VRC_KERNELS="compiled", VRC_SERVER="auto")
+    env.update(extra)
+    return env
+
+
+def _vrc(*argv: str, env: dict, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([VRC, *argv], env=env, cwd=cwd, capture_output=True,
+                          timeout=TIMEOUT, check=False)
+
+
+def _status(env: dict) -> list[dict]:
+    proc = subprocess.run([VRC, "server", "status", "--json"], env=env, capture_output=True,
+                          text=True, timeout=TIMEOUT, check=True)
+    return json.loads(proc.stdout)["servers"]
+
+
+def _mine(env: dict) -> dict | None:
+    return next((s for s in _status(env) if s["this"]), None)
+
+
+def _served(env: dict) -> int:
+    server = _mine(env)
+    return -1 if server is None else server["served"]
+
+
+def _mask(data: bytes) -> bytes:
+    text = data.decode("utf-8", "replace")
+    for pattern in _WALL:
+        text = pattern.sub("WALL", text)
+    return text.encode()
+
+
+def _wait(predicate, what: str, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """A started server: (its environment, a work folder)."""
+    root = tmp_path_factory.mktemp("server")
+    run_dir = root / "run"
+    run_dir.mkdir(mode=0o700)
+    work = root / "work"
+    work.mkdir()
+    env = _env(run_dir)
+    all_envs = [env]
+    start = subprocess.run([VRC, "server", "start"], env=env, capture_output=True, text=True,
+                           timeout=TIMEOUT, check=False)
+    assert start.returncode == 0, start.stderr
+    yield env, work, all_envs
+    for e in all_envs:
+        pids = [s["pid"] for s in _status(e)]
+        subprocess.run([VRC, "server", "stop", "--timeout", "20"], env=e, capture_output=True,
+                       timeout=TIMEOUT, check=False)
+        for pid in pids:  # a server that did not stop in time
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+CASES = {
+    "check-ok": (["check", "six.pdl"], 0),
+    "check-error": (["check", "bad.pdl"], 1),
+    "bad-argument": (["run", "six.pdl", "--cycles", "zero"], 2),
+    "run-ideal-trace": (["run", "mv.pdl", "--fidelity", "ideal", "--trace", "out/t.csv",
+                         "--json"], 0),
+    "run-fault-trace": (["run", "mv.pdl", "--until", "0.4", "--inject", "drive:3@0.05",
+                         "--trace", "out/t.csv"], 3),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_warm_run_equals_the_in_process_run(served, case):
+    env, work, _ = served
+    argv, code = CASES[case]
+    results = []
+    for mode in ("off", "auto"):
+        folder = work / f"{case}-{mode}"
+        (folder / "out").mkdir(parents=True)
+        for name, text in (("six.pdl", SIX), ("bad.pdl", BAD), ("mv.pdl", MOVE)):
+            (folder / name).write_text(text)
+        before = _served(env)
+        proc = _vrc(*argv, env={**env, "VRC_SERVER": mode}, cwd=folder)  # cwd-relative paths
+        after = _served(env)
+        assert after == before + (mode == "auto"), "the warm run did not go to the server"
+        trace = folder / "out" / "t.csv"
+        results.append((proc.returncode, _mask(proc.stdout), _mask(proc.stderr),
+                        trace.read_bytes() if trace.exists() else None))
+    cold, warm = results
+    assert cold[0] == code, cold[2]
+    assert warm[0] == cold[0]
+    assert warm[1] == cold[1]
+    assert warm[2] == cold[2]
+    assert warm[3] == cold[3]
+    if "trace" in case:
+        assert cold[3] and cold[3].count(b"\n") > 2
+
+
+def test_a_different_environment_uses_a_different_server(served, tmp_path):
+    env, _work, all_envs = served
+    (tmp_path / "six.pdl").write_text(SIX)
+    other = {**env, "VRC_KERNELS": "python"}
+    all_envs.append(other)
+    before = _served(env)
+    proc = _vrc("check", "six.pdl", env=other, cwd=tmp_path)
+    assert proc.returncode == 0
+    assert _served(env) == before  # not the first server
+    # ... and, in auto mode, that run started the other environment's own server
+    _wait(lambda: _mine(other) is not None, "the other environment's server")
+    assert _mine(other)["stamp"] != _mine(env)["stamp"]
+
+
+def test_sigint_reaches_the_run_and_flushes_its_trace(served, tmp_path):
+    env, _work, _ = served
+    (tmp_path / "forever.pdl").write_text(FOREVER)
+    before = _served(env)
+    client = subprocess.Popen([VRC, "run", "forever.pdl", "--until", "100000", "--trace",
+                               "t.csv"], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE)
+    try:
+        _wait(lambda: _served(env) == before + 1 and (tmp_path / "t.csv").exists()
+              and (tmp_path / "t.csv").stat().st_size > 0, "the run to start writing")
+        client.send_signal(signal.SIGINT)
+        _out, err = client.communicate(timeout=TIMEOUT)
+    finally:
+        client.kill()
+    assert client.returncode == 130
+    assert b"vrc: interrupted" in err
+    rows = (tmp_path / "t.csv").read_bytes()
+    assert rows.endswith(b"\n") and rows.count(b"\n") > 1  # whole rows, flushed
+
+
+def test_a_killed_client_takes_its_run_with_it(served, tmp_path):
+    env, _work, _ = served
+    (tmp_path / "forever.pdl").write_text(FOREVER)
+    client = subprocess.Popen([VRC, "run", "forever.pdl", "--until", "100000"], env=env,
+                              cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        _wait(lambda: bool(_mine(env)["pids"]), "the run to start")
+        (pid,) = _mine(env)["pids"]
+        os.kill(pid, 0)  # the run's process exists
+        client.kill()
+        client.wait(timeout=TIMEOUT)
+    finally:
+        client.kill()
+
+    def gone() -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    _wait(gone, "the run's process to end")
+    _wait(lambda: not _mine(env)["pids"], "the server to reap it")
+
+
+def test_two_clients_at_once_in_different_folders(served, tmp_path):
+    env, _work, _ = served
+    expected, clients = {}, {}
+    for name, program in (("a", SIX), ("b", MOVE)):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "p.pdl").write_text(program)
+        expected[name] = _vrc("run", "p.pdl", "--fidelity", "ideal", "--json",
+                              env={**env, "VRC_SERVER": "off"}, cwd=folder)
+    before = _served(env)
+    for name in expected:
+        clients[name] = subprocess.Popen(
+            [VRC, "run", "p.pdl", "--fidelity", "ideal", "--json"], env=env,
+            cwd=tmp_path / name, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    for name, client in clients.items():
+        out, err = client.communicate(timeout=TIMEOUT)
+        assert client.returncode == 0, err
+        assert _mask(out) == _mask(expected[name].stdout)
+    assert _served(env) == before + 2
+
+
+def test_without_a_server_the_run_is_in_process_and_starts_one(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir(mode=0o700)
+    (tmp_path / "six.pdl").write_text(BAD)
+    env = _env(run_dir)
+    try:
+        cold = _vrc("check", "six.pdl", env={**env, "VRC_SERVER": "off"}, cwd=tmp_path)
+        auto = _vrc("check", "six.pdl", env=env, cwd=tmp_path)
+        assert (auto.returncode, auto.stdout, auto.stderr) == (cold.returncode, cold.stdout,
+                                                              cold.stderr)
+        assert cold.returncode == 1 and b"^" in cold.stderr
+        _wait(lambda: _mine(env) is not None, "the server started after the in-process run")
+        again = _vrc("check", "six.pdl", env=env, cwd=tmp_path)
+        assert (again.returncode, again.stdout, again.stderr) == (cold.returncode, cold.stdout,
+                                                                 cold.stderr)
+        assert _mine(env)["served"] == 1
+    finally:
+        subprocess.run([VRC, "server", "stop", "--timeout", "20"], env=env,
+                       capture_output=True, timeout=TIMEOUT, check=False)
+
+
+def test_an_edited_file_changes_the_stamp(tmp_path):
+    from vrc.controller.server import stamp
+
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "grammar.lark").write_text("start: 'a'\n")
+    first = stamp.compute(env={}, path=["/p"], roots=[str(package)])
+    assert stamp.compute(env={}, path=["/p"], roots=[str(package)]) == first
+    (package / "sub" / "grammar.lark").write_text("start: 'b'\n")
+    assert stamp.compute(env={}, path=["/p"], roots=[str(package)]) != first
+    edited = stamp.compute(env={}, path=["/p"], roots=[str(package)])
+    assert stamp.compute(env={"VRC_KERNELS": "python"}, path=["/p"],
+                         roots=[str(package)]) != edited
+    assert stamp.compute(env={"VRC_SERVER": "off", "PATH": "/x"}, path=["/p"],
+                         roots=[str(package)]) == edited  # read by the client alone / never
+    assert stamp.compute(env={}, path=["/q"], roots=[str(package)]) != edited
+
+
+def test_a_server_whose_stamp_no_longer_matches_retires(tmp_path):
+    """The periodic check of a server started for other files (as after an edit): it stops."""
+    from vrc.controller.server import daemon
+
+    server = daemon.Server(str(tmp_path / "s.sock"), "0" * 24, 60.0, dict(os.environ))
+    assert server.listen()
+    try:
+        server._check()
+        assert server.stopping
+        assert server.serve() == 0  # returns at once: nothing runs
+        assert not (tmp_path / "s.sock").exists()
+    finally:
+        signal.set_wakeup_fd(-1)
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
+def test_a_server_whose_socket_file_is_removed_exits(served, tmp_path):
+    env, _work, all_envs = served
+    other = {**env, "VRC_SERVER_IDLE_S": "600"}  # a server of its own
+    all_envs.append(other)
+    start = subprocess.run([VRC, "server", "start"], env=other, capture_output=True, text=True,
+                           timeout=TIMEOUT, check=False)
+    assert start.returncode == 0, start.stderr
+    server = _mine(other)
+    Path(server["socket"]).unlink()
+
+    def gone() -> bool:
+        try:
+            os.kill(server["pid"], 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    _wait(gone, "the server to exit")
