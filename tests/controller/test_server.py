@@ -163,11 +163,13 @@ def test_sigint_reaches_the_run_and_flushes_its_trace(served, tmp_path):
         _wait(lambda: _served(env) == before + 1 and (tmp_path / "t.csv").exists()
               and (tmp_path / "t.csv").stat().st_size > 0, "the run to start writing")
         client.send_signal(signal.SIGINT)
-        _out, err = client.communicate(timeout=TIMEOUT)
+        out, _err = client.communicate(timeout=TIMEOUT)
     finally:
         client.kill()
-    assert client.returncode == 130
-    assert b"vrc: interrupted" in err
+    # as in a process of its own: Ctrl-C inside the run loop ends the run with its summary
+    # (status INTERRUPTED, exit 0); before the loop, cli.main says "vrc: interrupted" (130)
+    assert client.returncode == 0
+    assert b"INTERRUPTED" in out
     rows = (tmp_path / "t.csv").read_bytes()
     assert rows.endswith(b"\n") and rows.count(b"\n") > 1  # whole rows, flushed
 
@@ -222,16 +224,16 @@ def test_two_clients_at_once_in_different_folders(served, tmp_path):
 def test_without_a_server_the_run_is_in_process_and_starts_one(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir(mode=0o700)
-    (tmp_path / "six.pdl").write_text(BAD)
+    (tmp_path / "bad.pdl").write_text(BAD)
     env = _env(run_dir)
     try:
-        cold = _vrc("check", "six.pdl", env={**env, "VRC_SERVER": "off"}, cwd=tmp_path)
-        auto = _vrc("check", "six.pdl", env=env, cwd=tmp_path)
+        cold = _vrc("check", "bad.pdl", env={**env, "VRC_SERVER": "off"}, cwd=tmp_path)
+        auto = _vrc("check", "bad.pdl", env=env, cwd=tmp_path)
         assert (auto.returncode, auto.stdout, auto.stderr) == (cold.returncode, cold.stdout,
                                                               cold.stderr)
-        assert cold.returncode == 1 and b"^" in cold.stderr
+        assert cold.returncode == 1 and b"^" in cold.stdout  # the caret diagnostic
         _wait(lambda: _mine(env) is not None, "the server started after the in-process run")
-        again = _vrc("check", "six.pdl", env=env, cwd=tmp_path)
+        again = _vrc("check", "bad.pdl", env=env, cwd=tmp_path)
         assert (again.returncode, again.stdout, again.stderr) == (cold.returncode, cold.stdout,
                                                                  cold.stderr)
         assert _mine(env)["served"] == 1
