@@ -18,6 +18,15 @@ subprocess, wall time of the whole process (imports, start-up, run, summary).
   (`python -c` importing what any run needs, then the full-fidelity stack), below which no
   process figure can go.
 
+Every whole-process row is measured twice: **cold** (``VRC_SERVER=off``: a fresh process
+imports and builds everything — the rows as they were before the warm server) and **warm**
+(rows ending in ", warm server": a server of controller/server/ started and warmed before the
+rows with ``vrc server start``, then the same subprocess command, which hands its run over to
+a forked child of the server; the server is stopped after the rows). The first-run rows stay
+cold (an empty numba cache, ``VRC_SERVER=off``). Beside the warm polling row, its split: the
+summary's ``wall_s`` (the control unit's run) and the rest of the process wall (client,
+hand-over, fork, command start-up, unit build, drives' configuration).
+
 The subprocesses run as a user's installation does: Python may cache its bytecode
 (``PYTHONDONTWRITEBYTECODE`` is removed from their environment — a sandbox that sets it would
 otherwise measure recompiling every vrc module at every start) and one warm-up run precedes the
@@ -26,6 +35,7 @@ timed ones. Medians of repeated runs (one each with ``quick``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -57,11 +67,26 @@ def _programs() -> Path:
 
 
 def _user_env(**extra: str) -> dict:
-    """The environment of a user's shell: bytecode caching on (see the module docstring)."""
+    """The environment of a user's shell: bytecode caching on (see the module docstring), no
+    warm server (the cold rows; the warm ones pass ``VRC_SERVER=auto``)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["VRC_KERNELS"] = "compiled"  # the compiled runs (the first-run rows set their own)
+    env["VRC_SERVER"] = "off"
     env.update(extra)
     return env
+
+
+@contextlib.contextmanager
+def _warm_server(env: dict):
+    """A warm server for ``env`` (started and listening), stopped afterwards. Started the way
+    the timed commands start (``python -m vrc.controller.cli``): same module path, same stamp."""
+    cli = [sys.executable, "-m", "vrc.controller.cli", "server"]
+    subprocess.run([*cli, "start"], env=env, check=True, capture_output=True, timeout=600)
+    try:
+        yield
+    finally:
+        subprocess.run([*cli, "stop", "--this"], env=env, check=False, capture_output=True,
+                       timeout=600)
 
 
 def _stop_background_compilers(cache: Path) -> None:
@@ -99,10 +124,11 @@ def _vrc(*argv: str, env: dict | None = None) -> tuple[float, dict | None]:
         return wall, None
 
 
-def _runs(argv: tuple[str, ...], repeats: int) -> list[tuple[float, dict]]:
+def _runs(argv: tuple[str, ...], repeats: int, env: dict | None = None
+          ) -> list[tuple[float, dict]]:
     """``repeats`` timed runs of `vrc ARGV --json` after one warm-up: (process wall, summary)."""
-    _vrc(*argv, "--json")
-    return [_vrc(*argv, "--json") for _ in range(repeats)]
+    _vrc(*argv, "--json", env=env)
+    return [_vrc(*argv, "--json", env=env) for _ in range(repeats)]
 
 
 def _ratio(runs: list[tuple[float, dict]]) -> float:
@@ -173,6 +199,7 @@ def run(quick: bool = False) -> BenchReport:
                            ("+ numba, canopen, python-can", FLOOR_FULL)):
             rows.append(BenchRow(f"process floor: {what}", _timed(lambda c=code: _python(c),
                                                                     repeats + 2), "s"))
+        rows.extend(_warm_rows(pack, cycles, quick, repeats, six, poll, poll30))
         # As a user's first run finds it (VRC_KERNELS unset: the tiered start, drives in Python
         # while a background process compiles), then compiling first in the run itself.
         cache = Path(tmp) / "numba-cache"
@@ -187,5 +214,36 @@ def run(quick: bool = False) -> BenchReport:
                              _vrc("run", pack, "--cycles", "1", "--json", env=env)[0], "s"))
     notes = ("`vrc` run as a subprocess; wall of the whole process (imports, start-up, run); "
              "x = simulated s / process wall s; in-process = simulated s / the run's own wall; "
+             "cold rows: VRC_SERVER=off (a fresh process); ', warm server' rows: the same "
+             "command handed over to a started warm server (controller/server/); "
              "bytecode caching on, one warm-up run; medians")
     return BenchReport("process", tuple(rows), notes)
+
+
+def _warm_rows(pack: str, cycles: str, quick: bool, repeats: int, six: Path, poll: Path,
+               poll30: Path) -> list[BenchRow]:
+    """The whole-process rows again, handed over to a warm server (started first)."""
+    env = _user_env(VRC_SERVER="auto")
+    rows = []
+    suffix = ", process, warm server"
+    with _warm_server(env):
+        rows.append(BenchRow("pack --cycles 10, decentralized" + suffix, _ratio(_runs(
+            ("run", pack, "--cycles", cycles), repeats, env)), "x", 15.0, Better.HIGHER))
+        rows.append(BenchRow("pack --cycles 10, computed-torque" + suffix, _ratio(_runs(
+            ("run", pack, "--cycles", cycles, "--control", "computed-torque"), repeats, env)),
+            "x", 10.0, Better.HIGHER))
+        rows.append(BenchRow("pack --cycles 100, --fidelity ideal" + suffix, _ratio(_runs(
+            ("run", pack, "--cycles", "10" if quick else "100", "--fidelity", "ideal"),
+            repeats, env)), "x", 200.0, Better.HIGHER))
+        check = _timed(lambda: _vrc("check", str(six), env=env)[0], repeats + 2)
+        rows.append(BenchRow("vrc check of a 6-line program" + suffix, check, "s", 0.25))
+        poll_runs = _runs(("run", str(poll)), repeats + 2, env)
+        rows.append(BenchRow("polling program (1 s simulated)" + suffix, _ratio(poll_runs),
+                             "x", 10.0, Better.HIGHER))
+        rows.append(BenchRow("  of which the run (summary wall_s)" + suffix, statistics.median(
+            summary["wall_s"] for _wall, summary in poll_runs), "s"))
+        rows.append(BenchRow("  of which the rest (hand-over, fork, build, drives on)" + suffix,
+                             _startup(poll_runs), "s"))
+        rows.append(BenchRow("polling program (30 s simulated)" + suffix, _ratio(_runs(
+            ("run", str(poll30)), repeats, env)), "x", 10.0, Better.HIGHER))
+    return rows

@@ -28,6 +28,7 @@ import struct
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 from vrc.controller.server import child, protocol, spawn, stamp
 from vrc.controller.server.protocol import Op
@@ -67,6 +68,8 @@ class Server:
                  warm_info: dict | None = None):
         self.path = path
         self.env = env  # as the server started (the stamp's environment part)
+        #: called at the periodic checks until it returns True (None: nothing to refresh)
+        self.refresh: Callable[[Callable[[str], None]], bool] | None = None
         self.key = key
         self.idle_s = idle_s
         self.info = warm_info or {}
@@ -171,6 +174,11 @@ class Server:
         if stamp.compute(self.env) != self.key:
             log("stamp changed (vrc files edited or reinstalled): exiting")
             self.stopping = True
+            return
+        # kernels a background compiler has cached since the warm-up: loaded now, so that the
+        # children do not each load them
+        if self.refresh is not None and not self.conns and self.refresh(log):
+            self.refresh = None
 
     def _stop_listening(self) -> None:
         if self.listener is None:
@@ -424,6 +432,8 @@ def main(argv: list[str] | None = None) -> int:
         gc.freeze()  # the children do not copy (or scan) what the warm-up built
         gc.enable()
         server = Server(args.socket, args.stamp, idle_from_env(), env, info)
+        if not all(info["kernels"].values()):
+            server.refresh = warm.refresh_kernels
         if not server.listen():
             log("another server listens on this socket: exiting")
             return 0

@@ -19,7 +19,6 @@ folders, about 1 ms for 200 files).
 from __future__ import annotations
 
 import os
-import stat
 import sys
 
 #: bumped whenever the frames or the child's set-up change: old servers are not reached
@@ -64,16 +63,16 @@ def _walk(folder: str, out: list) -> None:
     with entries:
         for entry in entries:
             name = entry.name
-            if name.startswith(".") or name == "__pycache__":
+            if name.startswith(".") or name == "__pycache__" or name.endswith(_SKIP_SUFFIXES):
                 continue
             try:
-                st = entry.stat(follow_symlinks=True)
+                if entry.is_dir():  # the directory entry's type: no stat call
+                    _walk(entry.path, out)
+                    continue
+                st = entry.stat()
             except OSError:
                 continue
-            if stat.S_ISDIR(st.st_mode):
-                _walk(entry.path, out)
-            elif not name.endswith(_SKIP_SUFFIXES):
-                out.append(f"{entry.path}\0{st.st_size}\0{st.st_mtime_ns}")
+            out.append(f"{entry.path}\0{st.st_size}\0{st.st_mtime_ns}")
 
 
 def files_part(roots: list[str] | None = None) -> str:

@@ -94,6 +94,13 @@ def load_cached_kernels(log: Callable[[str], None]) -> dict[str, bool]:
     return loaded
 
 
+def refresh_kernels(log: Callable[[str], None]) -> bool:
+    """Load what has been cached since (:func:`load_cached_kernels`); True once every law's
+    kernels are loaded (or numba is absent)."""
+    loaded = load_cached_kernels(log)
+    return all(loaded.values())
+
+
 def _load(dispatcher, log: Callable[[str], None]) -> bool:
     """Load ``dispatcher``'s cached machine code (numba's own cache-hit path of
     ``Dispatcher.compile``, without its fallback to compiling); True if it has code now."""
