@@ -25,7 +25,8 @@ rows with ``vrc server start``, then the same subprocess command, which hands it
 a forked child of the server; the server is stopped after the rows). The first-run rows stay
 cold (an empty numba cache, ``VRC_SERVER=off``). Beside the warm polling row, its split: the
 summary's ``wall_s`` (the control unit's run) and the rest of the process wall (client,
-hand-over, fork, command start-up, unit build, drives' configuration).
+hand-over, fork, command start-up, parsing, unit build; the drives' configuration is inside
+``wall_s``).
 
 The subprocesses run as a user's installation does: Python may cache its bytecode
 (``PYTHONDONTWRITEBYTECODE`` is removed from their environment — a sandbox that sets it would
@@ -240,9 +241,10 @@ def _warm_rows(pack: str, cycles: str, quick: bool, repeats: int, six: Path, pol
         poll_runs = _runs(("run", str(poll)), repeats + 2, env)
         rows.append(BenchRow("polling program (1 s simulated)" + suffix, _ratio(poll_runs),
                              "x", 10.0, Better.HIGHER))
-        rows.append(BenchRow("  of which the run (summary wall_s)" + suffix, statistics.median(
-            summary["wall_s"] for _wall, summary in poll_runs), "s"))
-        rows.append(BenchRow("  of which the rest (hand-over, fork, build, drives on)" + suffix,
+        rows.append(BenchRow("  of which the run: drives on + simulation (wall_s)" + suffix,
+                             statistics.median(summary["wall_s"] for _wall, summary in
+                                               poll_runs), "s"))
+        rows.append(BenchRow("  of which the rest: client, fork, parse, unit build" + suffix,
                              _startup(poll_runs), "s"))
         rows.append(BenchRow("polling program (30 s simulated)" + suffix, _ratio(_runs(
             ("run", str(poll30)), repeats, env)), "x", 10.0, Better.HIGHER))

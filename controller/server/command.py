@@ -59,8 +59,8 @@ def start(timeout_s: float = 120.0) -> tuple[str, bool]:
     """Start (unless it listens already) the server this process's `vrc` would use and wait
     until it listens; (socket path, listening)."""
     where = stamp.folder()
-    if not stamp.ensure_folder(where):
-        return "", False
+    if not stamp.ensure_folder(where) or not all(os.path.isabs(p) for p in sys.path):
+        return "", False  # (a cwd-relative sys.path, as under python -c: no client matches it)
     key = stamp.compute()
     path = stamp.socket_path(where, key)
     if ask(path, {"op": Op.STATUS}) is None:
@@ -86,8 +86,8 @@ def execute(args: argparse.Namespace) -> int:
     if args.action == "start":
         path, ok = start(args.timeout)
         if not ok:
-            print(f"vrc: error: the server did not start (log: {path[:-5]}.log)",
-                  file=sys.stderr)
+            where_log = f"log: {path[:-5]}.log" if path else "no usable folder or module path"
+            print(f"vrc: error: the server did not start ({where_log})", file=sys.stderr)
             return 3
         print(f"vrc server listening on {path}")
         return 0
