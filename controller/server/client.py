@@ -18,10 +18,10 @@ run start one afterwards (:func:`start_after`); ``off`` never does either.
 
 from __future__ import annotations
 
+import _signal as signal
+import _socket
 import contextlib
 import os
-import signal
-import socket
 import sys
 
 from vrc.controller.server import protocol, stamp
@@ -80,16 +80,21 @@ def handover(sys_argv: list[str]) -> int | None:
         return None
     key = stamp.compute()
     path = stamp.socket_path(where, key)
+    if len(os.fsencode(path)) > stamp.MAX_SOCKET_PATH:
+        return None  # too long for AF_UNIX: no server can listen there
     sock = _connect(path)
     if sock is None:
         _wanted = (where, key)
         return None
-    with sock:
+    try:
         return _Session(sock).run(argv, sys_argv)
+    finally:
+        sock.close()
 
 
-def _connect(path: str) -> socket.socket | None:
-    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+def _connect(path: str):
+    """A connected ``_socket.socket`` (None: no server listens on ``path``)."""
+    sock = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
     try:
         sock.connect(path)
     except ConnectionRefusedError:  # a server that died: its socket is stale
@@ -106,7 +111,7 @@ def _connect(path: str) -> socket.socket | None:
 class _Session:
     """One handed-over run: the request, the forwarded signals, the exit status."""
 
-    def __init__(self, sock: socket.socket):
+    def __init__(self, sock):
         self.sock = sock
         self.pid: int | None = None
         self.pending: list[int] = []

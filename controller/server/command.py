@@ -63,6 +63,8 @@ def start(timeout_s: float = 120.0) -> tuple[str, bool]:
         return "", False  # (a cwd-relative sys.path, as under python -c: no client matches it)
     key = stamp.compute()
     path = stamp.socket_path(where, key)
+    if len(os.fsencode(path)) > stamp.MAX_SOCKET_PATH:
+        return path, False
     if ask(path, {"op": Op.STATUS}) is None:
         spawn.start(where, key)
     return path, spawn.wait_listening(path, timeout_s)

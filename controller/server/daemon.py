@@ -95,7 +95,8 @@ class Server:
                 probe.connect(self.path)
                 probe.close()
                 sock.close()
-                return False  # alive
+                log("another server listens on this socket")
+                return False
             except OSError:
                 probe.close()
                 with contextlib.suppress(OSError):
@@ -103,7 +104,8 @@ class Server:
         old = os.umask(0o177)
         try:
             sock.bind(self.path)
-        except OSError:
+        except OSError as exc:
+            log(f"cannot listen on {self.path}: {exc}")
             sock.close()
             return False
         finally:
@@ -435,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
         if not all(info["kernels"].values()):
             server.refresh = warm.refresh_kernels
         if not server.listen():
-            log("another server listens on this socket: exiting")
+            log("not listening: exiting")
             return 0
         log(f"listening on {args.socket} (warm-up {info['warm_s']} s)")
     finally:

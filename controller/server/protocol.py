@@ -1,6 +1,8 @@
 """The frames between a `vrc` client and a warm server: a 4-byte big-endian length, then one
-JSON object (UTF-8; strings that came from the OS keep their undecodable bytes as surrogate
-escapes, which JSON carries as ``\\udcXX``). stdlib only (the client imports it).
+dict in :mod:`marshal`'s format (a builtin module: nothing to import at the client's start, and
+strings from the OS keep their undecodable bytes, as marshal encodes str with surrogates).
+marshal is no format for untrusted peers; the server reads frames only from its own uid
+(SO_PEERCRED, a 0700 folder), and a malformed frame is a :class:`ProtocolError`.
 
 Client → server: ``{"op": "run", "protocol", "argv", "sys_argv", "cwd", "env", "umask"}`` with
 the client's fds 0, 1, 2 attached (SCM_RIGHTS) to its first bytes; later ``{"op": "signal",
@@ -9,18 +11,22 @@ the client's fds 0, 1, 2 attached (SCM_RIGHTS) to its first bytes; later ``{"op"
 Server → client: ``{"op": "started", "pid"}`` once the child has taken over and is about to run
 the command, then ``{"op": "exit", "code"}`` or ``{"op": "exit", "signal"}``; or ``{"op":
 "refused", "why"}`` before any run started (the client then runs in-process).
+
+stdlib builtins only (``_socket``, ``marshal``): the client imports this module.
 """
 
 from __future__ import annotations
 
-import json
-import socket
-import struct
+import _socket
+import marshal
+import sys
 from enum import StrEnum
 
-_HEADER = struct.Struct(">I")
 #: a frame larger than this is a protocol error (an environment is a few kB)
 MAX_FRAME = 16 << 20
+_HEADER = 4
+#: the size of a C int (an fd in SCM_RIGHTS data)
+_INT = 4
 
 
 class Op(StrEnum):
@@ -39,17 +45,29 @@ class ProtocolError(Exception):
     """A malformed frame or a connection closed inside one."""
 
 
+def _plain(value):
+    """``value`` with str subclasses (the :class:`Op` members) as plain str: marshal writes
+    only exact built-in types."""
+    if isinstance(value, str):
+        return str.__str__(value)
+    if isinstance(value, dict):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def encode(message: dict) -> bytes:
-    """One frame of ``message``."""
-    body = json.dumps(message, separators=(",", ":")).encode("utf-8", "surrogatepass")
-    return _HEADER.pack(len(body)) + body
+    """One frame of ``message`` (str, int, float, bool, None, lists and dicts of them)."""
+    body = marshal.dumps(_plain(message))
+    return len(body).to_bytes(_HEADER, "big") + body
 
 
 def decode_body(body: bytes) -> dict:
     """The message of a frame's body."""
     try:
-        message = json.loads(body.decode("utf-8", "surrogatepass"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        message = marshal.loads(body)
+    except (EOFError, ValueError, TypeError) as exc:
         raise ProtocolError(f"bad frame: {exc}") from None
     if not isinstance(message, dict) or "op" not in message:
         raise ProtocolError("bad frame: no op")
@@ -58,34 +76,35 @@ def decode_body(body: bytes) -> dict:
 
 def split(buffer: bytearray) -> dict | None:
     """Take one whole frame off the front of ``buffer`` (None: not complete yet)."""
-    if len(buffer) < _HEADER.size:
+    if len(buffer) < _HEADER:
         return None
-    (size,) = _HEADER.unpack_from(buffer)
+    size = int.from_bytes(buffer[:_HEADER], "big")
     if size > MAX_FRAME:
         raise ProtocolError(f"frame of {size} bytes")
-    end = _HEADER.size + size
+    end = _HEADER + size
     if len(buffer) < end:
         return None
-    body = bytes(buffer[_HEADER.size:end])
+    body = bytes(buffer[_HEADER:end])
     del buffer[:end]
     return decode_body(body)
 
 
-def send(sock: socket.socket, message: dict, fds: list[int] | None = None) -> None:
-    """Send one frame (blocking), ``fds`` attached to its first bytes."""
+def send(sock, message: dict, fds: list[int] | None = None) -> None:
+    """Send one frame on ``sock`` (a blocking ``socket.socket`` or ``_socket.socket``), ``fds``
+    attached to its first bytes."""
     frame = encode(message)
+    sent = 0
     if fds:
-        sent = socket.send_fds(sock, [frame], fds)
-        if sent < len(frame):
-            sock.sendall(frame[sent:])
-    else:
-        sock.sendall(frame)
+        rights = b"".join(fd.to_bytes(_INT, sys.byteorder) for fd in fds)
+        sent = sock.sendmsg([frame], [(_socket.SOL_SOCKET, _socket.SCM_RIGHTS, rights)])
+    while sent < len(frame):
+        sent += sock.send(frame[sent:])
 
 
 class Reader:
     """Frames from a blocking socket, in order."""
 
-    def __init__(self, sock: socket.socket):
+    def __init__(self, sock):
         self.sock = sock
         self.buffer = bytearray()
 

@@ -46,7 +46,7 @@ def start(folder: str, key: str) -> int | None:
             stamp.socket_path(folder, key), "--stamp", key]
     actions = [
         (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
-        (os.POSIX_SPAWN_OPEN, 1, log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600),
+        (os.POSIX_SPAWN_OPEN, 1, log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600),
         (os.POSIX_SPAWN_DUP2, 1, 2),
     ]
     try:  # posix_spawn: vfork-like, cheap even from a process with numba's memory mapped

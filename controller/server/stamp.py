@@ -136,6 +136,10 @@ def ensure_folder(path: str) -> bool:
     return st.st_uid == os.getuid() and not st.st_mode & 0o077
 
 
+#: bytes of the longest path a Unix socket can be bound to (sun_path less its NUL, Linux)
+MAX_SOCKET_PATH = 107
+
+
 def socket_path(folder_path: str, stamp: str) -> str:
     """The server socket of ``stamp`` in ``folder_path``."""
     return os.path.join(folder_path, f"{stamp}.sock")

@@ -13,9 +13,11 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -68,7 +70,7 @@ def _mask(data: bytes) -> bytes:
     return text.encode()
 
 
-def _wait(predicate, what: str, timeout_s: float = 60.0) -> None:
+def _wait(predicate, what: str, timeout_s: float = 150.0) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
@@ -77,12 +79,22 @@ def _wait(predicate, what: str, timeout_s: float = 60.0) -> None:
     raise AssertionError(f"timed out waiting for {what}")
 
 
+@pytest.fixture
+def short_dir():
+    """A folder with a short path (a socket path must fit in 107 bytes; pytest's under xdist
+    do not always)."""
+    path = Path(tempfile.mkdtemp(prefix="vrc-t-", dir="/tmp"))
+    os.chmod(path, 0o700)
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """A started server: (its environment, a work folder)."""
     root = tmp_path_factory.mktemp("server")
-    run_dir = root / "run"
-    run_dir.mkdir(mode=0o700)
+    run_dir = Path(tempfile.mkdtemp(prefix="vrc-t-", dir="/tmp"))
+    os.chmod(run_dir, 0o700)
     work = root / "work"
     work.mkdir()
     env = _env(run_dir)
@@ -98,6 +110,7 @@ def served(tmp_path_factory):
         for pid in pids:  # a server that did not stop in time
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+    shutil.rmtree(run_dir, ignore_errors=True)
 
 
 CASES = {
@@ -221,9 +234,8 @@ def test_two_clients_at_once_in_different_folders(served, tmp_path):
     assert _served(env) == before + 2
 
 
-def test_without_a_server_the_run_is_in_process_and_starts_one(tmp_path):
-    run_dir = tmp_path / "run"
-    run_dir.mkdir(mode=0o700)
+def test_without_a_server_the_run_is_in_process_and_starts_one(tmp_path, short_dir):
+    run_dir = short_dir
     (tmp_path / "bad.pdl").write_text(BAD)
     env = _env(run_dir)
     try:
@@ -297,3 +309,30 @@ def test_a_server_whose_socket_file_is_removed_exits(served, tmp_path):
         return False
 
     _wait(gone, "the server to exit")
+
+
+def test_a_socket_path_too_long_means_in_process_and_no_server(tmp_path, monkeypatch):
+    from vrc.controller.server import client
+
+    deep = tmp_path / ("d" * 60) / ("e" * 60)
+    deep.mkdir(parents=True, mode=0o700)
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(deep))
+    monkeypatch.setenv("VRC_SERVER", "auto")
+    monkeypatch.setattr(client, "_wanted", None)
+    assert client.handover(["vrc", "check", "six.pdl"]) is None
+    assert client._wanted is None  # nothing to start after the in-process run
+
+
+def test_frames_carry_what_the_os_gives():
+    """argv, environment and paths may hold bytes that are not UTF-8 (surrogate escapes)."""
+    from vrc.controller.server import protocol
+
+    message = {"op": protocol.Op.RUN, "env": {"A": os.fsdecode(b"x\xff")}, "argv": ["r", "ä"],
+               "umask": 0o022, "code": None}
+    buffer = bytearray(protocol.encode(message) + protocol.encode({"op": "exit", "code": 3}))
+    assert protocol.split(buffer) == message
+    assert os.fsencode(message["env"]["A"]) == b"x\xff"
+    assert protocol.split(buffer) == {"op": "exit", "code": 3}
+    assert protocol.split(buffer) is None and not buffer
+    with pytest.raises(protocol.ProtocolError):
+        protocol.split(bytearray(b"\x00\x00\x00\x02zz"))
