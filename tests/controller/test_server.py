@@ -291,24 +291,23 @@ def test_a_server_whose_stamp_no_longer_matches_retires(tmp_path):
         signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
-def test_a_server_whose_socket_file_is_removed_exits(served, tmp_path):
-    env, _work, all_envs = served
-    other = {**env, "VRC_SERVER_IDLE_S": "600"}  # a server of its own
-    all_envs.append(other)
-    start = subprocess.run([VRC, "server", "start"], env=other, capture_output=True, text=True,
-                           timeout=TIMEOUT, check=False)
-    assert start.returncode == 0, start.stderr
-    server = _mine(other)
-    Path(server["socket"]).unlink()
+def test_a_server_whose_socket_file_is_removed_exits(tmp_path):
+    """``rm`` of the socket is a way to stop a server: its periodic check sees it gone."""
+    from vrc.controller.server import daemon, stamp
 
-    def gone() -> bool:
-        try:
-            os.kill(server["pid"], 0)
-        except ProcessLookupError:
-            return True
-        return False
-
-    _wait(gone, "the server to exit")
+    server = daemon.Server(str(tmp_path / "s.sock"), stamp.compute(), 60.0, dict(os.environ))
+    assert server.listen()
+    try:
+        server._check()
+        assert not server.stopping  # its own, current stamp: it stays
+        (tmp_path / "s.sock").unlink()
+        server._check()
+        assert server.stopping
+        assert server.serve() == 0
+    finally:
+        signal.set_wakeup_fd(-1)
+        for signum in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, signal.SIG_DFL)
 
 
 def test_a_socket_path_too_long_means_in_process_and_no_server(tmp_path, monkeypatch):
