@@ -11,8 +11,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import socket
 import sys
 import time
@@ -95,7 +97,13 @@ def execute(args: argparse.Namespace) -> int:
         return 0
     if args.action == "stop":
         paths = [mine] if args.this else sockets(where)
-        print(f"stopped {stop(paths, args.timeout)} vrc server(s)")
+        stopped = stop(paths, args.timeout)
+        if not args.this:
+            for pid in spawn.starting_pids(where):  # warming up, not listening yet
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGTERM)
+                    stopped += 1
+        print(f"stopped {stopped} vrc server(s)")
         return 0
     servers = []
     for path in sockets(where):

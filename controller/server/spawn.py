@@ -4,6 +4,7 @@ starts it (the stamp is computed from both)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -31,12 +32,10 @@ def starting_path(folder: str, key: str) -> str:
 def start(folder: str, key: str) -> int | None:
     """Start the server of stamp ``key`` in ``folder`` unless one is starting; its pid."""
     marker = starting_path(folder, key)
-    try:
-        if time.time() - os.stat(marker).st_mtime < STARTING_STALE_S:
-            return None
-        os.unlink(marker)
-    except OSError:
-        pass
+    if _starting(marker):
+        return None
+    with contextlib.suppress(OSError):
+        os.unlink(marker)  # stale: its server died warming up
     try:
         os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
     except OSError:
@@ -50,11 +49,46 @@ def start(folder: str, key: str) -> int | None:
         (os.POSIX_SPAWN_DUP2, 1, 2),
     ]
     try:  # posix_spawn: vfork-like, cheap even from a process with numba's memory mapped
-        return os.posix_spawn(sys.executable, argv, dict(os.environ), file_actions=actions,
-                              setsid=True)
+        pid = os.posix_spawn(sys.executable, argv, dict(os.environ), file_actions=actions,
+                             setsid=True)
     except OSError:
         os.unlink(marker)
         return None
+    with open(marker, "w") as f:  # (`vrc server stop` ends a server still warming up)
+        f.write(f"{pid}\n")
+    return pid
+
+
+def _server_pid(marker: str) -> int | None:
+    """The pid in ``marker`` if that process is alive and is a vrc server."""
+    try:
+        with open(marker) as f:
+            pid = int(f.read().split()[0])
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return pid if b"vrc.controller.server.daemon" in f.read() else None
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _starting(marker: str) -> bool:
+    """Is a server of ``marker`` warming up (or being spawned this instant)?"""
+    try:
+        age = time.time() - os.stat(marker).st_mtime
+    except OSError:
+        return False
+    if age > STARTING_STALE_S:
+        return False
+    return _server_pid(marker) is not None or age < 5.0  # (no pid written yet)
+
+
+def starting_pids(folder: str) -> list[int]:
+    """The servers still warming up in ``folder`` (from their markers)."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    pids = (_server_pid(os.path.join(folder, n)) for n in names if n.endswith(".starting"))
+    return [pid for pid in pids if pid is not None]
 
 
 def wait_listening(path: str, timeout_s: float = 60.0) -> bool:
