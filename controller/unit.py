@@ -215,8 +215,11 @@ class _Stats:
 #: s of bus cycles a block runs at most (the progress shown and the run's limits are checked
 #: between blocks)
 BLOCK_S = 0.5
-#: the fewest cycles worth a block (the compiled block path costs about four cycles per call)
-MIN_BLOCK_CYCLES = 8
+#: the fewest cycles worth a block: from 2 cycles on, one ``run_block`` call costs less than
+#: ``cycle()`` per cycle (hb's break-even, both laws, session 20: decentralized 2 cycles 335 µs
+#: per cycle against 499 one by one, computed torque 267 against 343), so a busy program's
+#: 2-3 cycles between its ticks run as a block too
+MIN_BLOCK_CYCLES = 2
 
 
 class ControlUnit:
@@ -316,6 +319,8 @@ class ControlUnit:
         self.max_block_cycles = max(1, round(BLOCK_S / self.cycle_s))
         #: fewer cycles than this run one by one (a block call has a cost of its own)
         self.min_block_cycles = MIN_BLOCK_CYCLES
+        #: the last block's hold rows (:meth:`_hold_rows`)
+        self._hold_cache: tuple | None = None
         #: the tool positions of many cycles at once, to screen a block's path errors
         self._tool_positions = ToolPositions.of(self.robot)
         if self.cell_monitor is not None and self.cell_monitor.contact is not None:
@@ -779,12 +784,16 @@ class ControlUnit:
             message = "; ".join(m for m in (message, report()) if m)
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
-    def _quiet_horizon(self, injections: bool = False, ticks: bool = False) -> float:
+    def _quiet_horizon(self, injections: bool = False, ticks: bool = False,
+                       need: tuple[float, float] | None = None) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
         running on (a program wakes, an input or a hand changes, a run limit), or -inf.
         ``injections``: a fault still to inject is one more such time (else: -inf while any
         is left). ``ticks``: what only an interpolation tick can act on (a program that runs,
-        a new override, the run's end) makes the next tick the horizon (else: -inf)."""
+        a new override, the run's end) makes the next tick the horizon (else: -inf).
+        ``need``: (t, least): a horizon h with ``not h - t - 1e-6 > least`` is of no use to
+        the caller (:meth:`_advance_block`): -inf at once when the programs' wake time is
+        such (the other limits could only make it earlier, and the test is monotone in h)."""
         rt, opts = self.runtime, self.options
         if (self.state is not UnitState.RUNNING or rt is None
                 or (self._injections and not injections)
@@ -797,6 +806,8 @@ class ControlUnit:
             if not ticks:
                 return -math.inf
             wake = self._next_tick
+        if need is not None and not wake - need[0] - 1e-6 > need[1]:
+            return -math.inf  # (a busy program: its next tick is too close for a block)
         limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
         if self._injections:
             limits.append(self._injections[0].at)
@@ -823,13 +834,14 @@ class ControlUnit:
         error against the exact plan, the trace rows) is recorded per cycle from the block's
         rows, as :meth:`step_cycle` records it; a fault ends the block at its cycle."""
         tick = self.cycle_s
-        horizon = self._quiet_horizon(injections=True, ticks=True)
         t = self.time
         # the cycles that start before the horizon (by more than the float error of their
         # start times): their ticks are quiet, and a limit checked after a cycle (--until,
         # the blocked time) is reached at the block's last cycle at the earliest
+        least = tick * (self.min_block_cycles - 1)  # the span a block needs at least
+        horizon = self._quiet_horizon(injections=True, ticks=True, need=(t, least))
         span = horizon - t - 1e-6
-        if not span > tick * (self.min_block_cycles - 1):
+        if not span > least:
             return False
         cycles = min(int(span / tick) + 1, self.max_block_cycles)
         fewest = max(2, self.min_block_cycles)
@@ -843,8 +855,7 @@ class ControlUnit:
 
         k = plan.count
         if plan.chain is None:  # the hold position at rest, now and ahead
-            now_q = np.broadcast_to(queue.hold_q, (k, self.robot.dof))
-            zero = np.zeros_like(now_q)
+            now_q, zero = self._hold_rows(queue.hold_q, k)
             ref_cmd, ref_pos = JointBlock(now_q, zero, zero), now_q
         else:
             now_q = plan.q[:, 0]
@@ -893,6 +904,20 @@ class ControlUnit:
         self.time = self._servo_time()
         self._check_stopped()
         return True
+
+    def _hold_rows(self, hold_q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(k, n) rows of the hold position ``hold_q`` (n,) rad and (k, n) zeros, read-only:
+        the same arrays again while the hold position and ``k`` stay (a busy program's
+        short blocks at rest, one per tick)."""
+        cached = self._hold_cache
+        if (cached is not None and cached[0] is hold_q and cached[1] == k
+                and np.array_equal(cached[2], hold_q)):
+            return cached[3], cached[4]
+        rows = np.broadcast_to(hold_q, (k, len(hold_q)))
+        zero = np.zeros_like(rows)
+        zero.flags.writeable = False
+        self._hold_cache = (hold_q, k, hold_q.copy(), rows, zero)
+        return rows, zero
 
     def _quiet_ticks(self, starts: list[float]) -> None:
         """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
