@@ -121,6 +121,11 @@ class IdealServo:
         system.time = self._cycles * self.cycle_s  # a count, like the drives' clock: no drift
         return fb, ServoCommand(SetpointKind.POSITION, q, self._zero, tau)
 
+    def cycle_times(self, k: int) -> np.ndarray:
+        """(k + 1,) s: the clock at the starts of the next ``k`` cycles, and after the last one:
+        exactly the values :meth:`cycle` sets (a count of periods times the period)."""
+        return (self._cycles + np.arange(k + 1, dtype=np.int64)) * self.cycle_s
+
     def close(self) -> None:
         """Nothing to release."""
         self.master = None

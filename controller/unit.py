@@ -220,6 +220,9 @@ BLOCK_S = 0.5
 #: per cycle against 499 one by one, computed torque 267 against 343), so a busy program's
 #: 2-3 cycles between its ticks run as a block too
 MIN_BLOCK_CYCLES = 2
+#: --fidelity ideal: the most cycles a program spinning in a busy loop is looked ahead at once
+#: (each a tick: 10 s at 100 Hz; its condition is evaluated at each, ~1 µs)
+IDEAL_AHEAD = 1000
 
 
 class ControlUnit:
@@ -785,7 +788,7 @@ class ControlUnit:
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
     def _quiet_horizon(self, injections: bool = False, ticks: bool = False,
-                       need: tuple[float, float] | None = None) -> float:
+                       need: tuple[float, float] | None = None, ahead: int = 0) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
         running on (a program wakes, an input or a hand changes, a run limit), or -inf.
         ``injections``: a fault still to inject is one more such time (else: -inf while any
@@ -793,7 +796,11 @@ class ControlUnit:
         a new override, the run's end) makes the next tick the horizon (else: -inf).
         ``need``: (t, least): a horizon h with ``not h - t - 1e-6 > least`` is of no use to
         the caller (:meth:`_advance_block`): -inf at once when the programs' wake time is
-        such (the other limits could only make it earlier, and the test is monotone in h)."""
+        such (the other limits could only make it earlier, and the test is monotone in h).
+        ``ahead``: how many coming cycles the caller could use: programs spinning in fused
+        busy loops (``Runtime.spin_until``) are quiet up to the first of their ticks in them
+        at which a loop may do anything else than count (0: such a program acts at its next
+        tick)."""
         rt, opts = self.runtime, self.options
         if (self.state is not UnitState.RUNNING or rt is None
                 or (self._injections and not injections)
@@ -802,13 +809,20 @@ class ControlUnit:
         busy = ((rt.sysvars.get("$ARM_OVR", self._arm_ovr) != self._arm_ovr)  # a new override
                 or (rt.idle and self.queue.idle))  # the next tick ends the run
         wake = None if busy else rt.quiet_until()
+        if wake is None and not busy and ahead > 1:
+            wake = rt.spin_until(lambda: self._coming_ticks(ahead))
         if wake is None:  # the programs act at the next tick
             if not ticks:
                 return -math.inf
             wake = self._next_tick
         if need is not None and not wake - need[0] - 1e-6 > need[1]:
             return -math.inf  # (a busy program: its next tick is too close for a block)
-        limits = [wake, opts.max_time, self._progress_at + opts.blocked_after]
+        limits = [wake, opts.max_time]
+        if wake == math.inf:
+            # the run is found blocked only where every program waits for the outside world
+            # (``_waits_for_outside``): not before a known wake time (a DELAY, a spinning loop,
+            # the next tick), which nothing but this horizon's other limits can bring nearer
+            limits.append(self._progress_at + opts.blocked_after)
         if self._injections:
             limits.append(self._injections[0].at)
         if opts.until is not None:
@@ -818,6 +832,30 @@ class ControlUnit:
             limits.append(due)
         limits.extend(h.done_at for h in self.arm.pending_actuations)
         return min(limits)
+
+    def _cycle_starts(self, k: int) -> list[float] | None:
+        """The start times [s] of the next ``k`` cycles (the present one first), the floats the
+        servo's clock will give them (a count of periods times the period, as it counts), or
+        None when the servo cannot say them ahead."""
+        servo = self.servo
+        times = getattr(servo, "cycle_times", None) or getattr(servo.system, "cycle_times", None)
+        if times is None or k < 2:
+            return None
+        base = self._time_base
+        starts = [base + x for x in times(k - 1).tolist()]
+        if starts[0] != self.time or abs(starts[1] - starts[0] - self.cycle_s) > 1e-9:
+            return None  # (a clock of another period than the unit's cycle: not this one)
+        return starts
+
+    def _coming_ticks(self, k: int) -> tuple[list[float], float] | None:
+        """The interpolation ticks due in the next ``k - 1`` cycles after the one just begun
+        or about to begin (times [s], as :meth:`_begin_cycle` would find them), and the start of
+        the cycle after them, up to which the list is complete; None when not known ahead."""
+        starts = self._cycle_starts(k)
+        if starts is None:
+            return None
+        times, _next = _due_ticks(starts[:-1], self._next_tick, self._tick_s)
+        return times, starts[-1]
 
     def _advance_block(self) -> bool:
         """Full fidelity: run the coming bus cycles as one block in one servo call
@@ -839,7 +877,8 @@ class ControlUnit:
         # start times): their ticks are quiet, and a limit checked after a cycle (--until,
         # the blocked time) is reached at the block's last cycle at the earliest
         least = tick * (self.min_block_cycles - 1)  # the span a block needs at least
-        horizon = self._quiet_horizon(injections=True, ticks=True, need=(t, least))
+        horizon = self._quiet_horizon(injections=True, ticks=True, need=(t, least),
+                                      ahead=self.max_block_cycles + 1)
         span = horizon - t - 1e-6
         if not span > least:
             return False
@@ -922,27 +961,27 @@ class ControlUnit:
     def _quiet_ticks(self, starts: list[float]) -> None:
         """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
         I/O, the hands and the programs have nothing to do at them (the block ends before
-        anything can happen), so only the tick clock and the clocks they read move on."""
-        last = None
-        k = 0
-        while True:  # tick by tick: the same float sums as cycle by cycle (they decide them)
-            # the first cycle at whose start the next tick is due (t + 1e-12 >= next tick)
-            k = max(bisect.bisect_left(starts, self._next_tick - 1e-12, k) - 1, k)
-            while k < len(starts) and not starts[k] + 1e-12 >= self._next_tick:
-                k += 1  # (from one cycle before: the cycle's own test decides, not rounding)
-            if k == len(starts):
-                break
-            self._next_tick += self._tick_s
-            last = starts[k]
-            k += 1
-        if last is None:
+        anything can happen) but count in the loops they spin in (``Runtime.skip_ticks``), so
+        only the tick clock, the clocks they read and those counters move on."""
+        times, self._next_tick = _due_ticks(starts, self._next_tick, self._tick_s)
+        if not times:
             return
+        self._skipped_ticks(times)
+        last = times[-1]
         self.io.now = last
         self.arm.tick(last)  # no hand is due before the horizon: its clock only
-        rt = self.runtime
-        rt.now = last
         if not self.queue.idle:
             self._progress_at = last
+
+    def _skipped_ticks(self, times: list[float]) -> None:
+        """The runtime's part of the ticks at ``times`` (s) run through without stepping: the
+        spinning loops' counters, the clock (``Runtime.skip_ticks``); a tick it finds not quiet
+        after all (not expected: the horizon came from the same ticks) is stepped late rather
+        than lost."""
+        rt = self.runtime
+        done = rt.skip_ticks(times)
+        for t in times[done:]:
+            self._interpolation_tick(t)
 
     def _skip_quiet_cycles(self) -> None:
         """--fidelity ideal: run the cycles before the next instant something can happen as
@@ -954,7 +993,7 @@ class ControlUnit:
         and the clocks jump. Cycles near any event still run one by one, so the event happens
         at the cycle it would have."""
         tick = self.cycle_s
-        horizon = self._quiet_horizon()
+        horizon = self._quiet_horizon(ahead=IDEAL_AHEAD)
         t = self.time  # the time of the next cycle
         # the cycles strictly before the horizon's cycle by a whole cycle or more
         cycles = int((horizon - t) / tick) if horizon > t else 0
@@ -998,8 +1037,14 @@ class ControlUnit:
             np.maximum(self.stats.peak_tau, peak, out=self.stats.peak_tau)
             self.stats.max_path_err = max(self.stats.max_path_err, path_err)
             self._progress_at = last
-        for _ in range(cycles):  # the same float sums as cycle by cycle (it decides the tick)
-            self._next_tick += self._tick_s
+        starts = self._cycle_starts(cycles + 1)
+        if starts is None:
+            for _ in range(cycles):  # the same float sums as cycle by cycle (it decides the tick)
+                self._next_tick += self._tick_s
+        else:  # (the ticks' own times too: a spinning loop's counters count them)
+            times, self._next_tick = _due_ticks(starts[:-1], self._next_tick, self._tick_s)
+            if times:
+                self._skipped_ticks(times)
         self.io.now = last
         self.arm.tick(last)
         ref, (ref_cmd, ref_pos) = queue.reference(tick, last, self.q, (0.0, 0.0))
@@ -1106,6 +1151,26 @@ def _steady_taus(clock, dt: float, count: int) -> list[float]:
     taus = np.add.accumulate(np.array([first, *([inc] * (count - 1))])).tolist()
     clock.tau = taus[-1]  # where count single steps would have left it (rate, rate_dot as is)
     return taus
+
+
+def _due_ticks(starts: list[float], next_tick: float, tick_s: float
+               ) -> tuple[list[float], float]:
+    """The interpolation ticks due at the cycles starting at ``starts`` (s, ascending), at most
+    one per cycle as :meth:`ControlUnit._begin_cycle` finds them (a cycle whose start is within
+    1e-12 s of the next tick or past it), with the next tick due at ``next_tick`` (s) and one
+    every ``tick_s`` (s): their times and the next tick due after them."""
+    times = []
+    k = 0
+    while True:  # tick by tick: the same float sums as cycle by cycle (they decide them)
+        # the first cycle at whose start the next tick is due (t + 1e-12 >= next tick)
+        k = max(bisect.bisect_left(starts, next_tick - 1e-12, k) - 1, k)
+        while k < len(starts) and not starts[k] + 1e-12 >= next_tick:
+            k += 1  # (from one cycle before: the cycle's own test decides, not rounding)
+        if k == len(starts):
+            return times, next_tick
+        next_tick += tick_s
+        times.append(starts[k])
+        k += 1
 
 
 def _current_line(rt) -> int:

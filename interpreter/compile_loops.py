@@ -33,6 +33,7 @@ from vrc.interpreter.compile_base import (
     _int_of,
     _run_hoists,
 )
+from vrc.interpreter.spin import Spin
 from vrc.interpreter.sysvars import CONSTANTS, TIMER
 
 #: compile the fused loop forms (the general forms when False: the tests' reference)
@@ -153,7 +154,9 @@ class LoopMixin:
         if not FUSE:
             return True, _while_plain_reference(cond, gbody, plain)
         if _invariant(self, s.cond, s.body, scope):
-            return True, _while_invariant(cond, gbody, plain, _counters(gbody))
+            counters = _counters(gbody)
+            return True, _while_invariant(cond, gbody, plain, counters,
+                                          _spin(cond, False, gbody, counters))
         return True, _while_plain(cond, gbody, plain)
 
     def s_Repeat(self, s: A.Repeat, scope):
@@ -162,7 +165,9 @@ class LoopMixin:
         gbody = _as_gen(w, body)
         plain = getattr(gbody, "plain", None) if FUSE and not hoists else None
         if plain is not None and _invariant(self, s.cond, s.body, scope):
-            return True, _repeat_invariant(cond, gbody, plain, _counters(gbody))
+            counters = _counters(gbody)
+            return True, _repeat_invariant(cond, gbody, plain, counters,
+                                           _spin(cond, True, gbody, counters))
 
         def repeat(fr):
             rt, run = fr.rt, fr.run
@@ -271,10 +276,12 @@ def _while_single(cond, gbody, f0, line0: int):
     return while_single
 
 
-def _while_invariant(cond, gbody, plain, counters):
+def _while_invariant(cond, gbody, plain, counters, spin):
     """A loop whose condition cannot change within a slice (see the module): tested once per
     slice, then the slice's ``max(slice_left, 1)`` iterations (what the general form runs before
-    it yields) back to back, or at once by ``counters`` (None: no closed form)."""
+    it yields) back to back, or at once by ``counters`` (None: no closed form). ``spin`` (None:
+    not such a body) is left on the program run while the loop is parked at a slice's end
+    (``ProgramRun.spin``: the runtime may then apply quiet ticks at once, interpreter/spin.py)."""
 
     def while_invariant(fr):
         rt, run = fr.rt, fr.run
@@ -297,15 +304,21 @@ def _while_invariant(cond, gbody, plain, counters):
                     rt.slice_left -= i  # the iterations completed before the failing one
                     raise
             rt.slice_left -= n
+            if spin is None:
+                yield _SLICE_YIELD
+                continue
+            run.spin = (spin, fr, len(run.stack))
             yield _SLICE_YIELD
+            run.spin = None
 
     return while_invariant
 
 
-def _repeat_invariant(cond, gbody, plain, counters):
+def _repeat_invariant(cond, gbody, plain, counters, spin):
     """REPEAT whose condition cannot change within a slice: after the slice's first iteration
     the condition is known for the rest of it (false, or the loop has ended), so the other
-    ``max(slice_left, 1) - 1`` iterations run back to back (or at once by ``counters``)."""
+    ``max(slice_left, 1) - 1`` iterations run back to back (or at once by ``counters``);
+    ``spin`` as for :func:`_while_invariant`."""
 
     def repeat_invariant(fr):
         rt, run = fr.rt, fr.run
@@ -334,7 +347,12 @@ def _repeat_invariant(cond, gbody, plain, counters):
                     rt.slice_left -= 1 + i
                     raise
             rt.slice_left -= n
+            if spin is None:
+                yield _SLICE_YIELD
+                continue
+            run.spin = (spin, fr, len(run.stack))
             yield _SLICE_YIELD
+            run.spin = None
 
     return repeat_invariant
 
@@ -366,7 +384,18 @@ def _counters(gbody):
         fr.run.line = last
         return True
 
+    counters.incs = incs  # (what a parked loop's quiet ticks advance: interpreter/spin.py)
     return counters
+
+
+def _spin(cond, until: bool, gbody, counters):
+    """The :class:`~interpreter.spin.Spin` of a fused loop whose body is closed-form
+    ``counters`` or empty (its iterations change nothing), None for any other body."""
+    if counters is not None:
+        return Spin(cond, until, counters.incs)
+    if getattr(gbody, "fns", None) == ():
+        return Spin(cond, until, ())
+    return None
 
 
 # ------------------------------------------------------------ what an expression reads

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from vrc.interpreter import ast as A
+from vrc.interpreter import spin
 from vrc.interpreter.compile_base import _SLICE_YIELD
 from vrc.interpreter.errors import PdlRuntimeError, Span
 from vrc.interpreter.immediate import StatementHandle
@@ -69,6 +70,9 @@ class ProgramRun:
         #: single-step mode: at most one statement per Runtime.step
         self.stepping = runtime.single_step.get(self.name.upper(), False)
         self.step_taken = False
+        #: (Spin, frame, stack depth) while a fused busy loop is parked at its slice's end
+        #: (compile_loops sets it when it yields, clears it when it resumes; interpreter/spin.py)
+        self.spin = None
         self.top_frame = compiled.new_top_frame(self)
         self.stack.append([(main or compiled.main)(self.top_frame), None])
 
@@ -342,27 +346,97 @@ class Runtime:
         The control unit of ``--fidelity ideal`` skips the ticks before that time: stepping
         the runtime at them would change nothing.
         """
+        return self._quiet(None)
+
+    def spin_until(self, coming: Callable[[], tuple[Sequence[float], float] | None]
+                   ) -> float | None:
+        """:meth:`quiet_until` where programs spin in fused busy loops (:mod:`interpreter.spin`):
+        such a program does not make it None but is quiet until the first coming tick at which
+        its loop may do anything else than count. ``coming()`` (called only when it matters)
+        gives the times [s] of the coming interpolation ticks, the next first, and the time [s]
+        up to which that list is complete (a look-ahead's end, the answer when every loop stays
+        quiet through the list), or None when they are not known ahead. None when no program
+        spins, as :meth:`quiet_until` would be, or the ticks are not known (or ``spin.SKIP`` is
+        off). The ticks before the answer are skipped with :meth:`skip_ticks`."""
+        if not spin.SKIP:
+            return None
+        return self._quiet(coming)
+
+    def _quiet(self, coming) -> float | None:
         if self.immediates:
             return None
         wake = min((p[0] for p in self.pulses), default=math.inf)
+        spins = []
         for run in self.running.values():
             if run.done:
                 continue
             if any(c.enabled for c in run.conditions.values()):
                 return None  # WHEN conditions sample state on every tick
             if run.paused or not run.stack:
+                if coming is not None and not run.stack and not run.paused:
+                    return None  # (it ends at the next step: the others' share changes)
                 continue
             wait = run.stack[-1][1]
             at = getattr(wait, "wake_at", None)
             if at is None:  # runnable, a time slice used up, or a wait polled every tick
-                return None
+                at_spin = spin.parked(run) if coming is not None else None
+                if at_spin is None:
+                    return None
+                spins.append(at_spin)
+                continue
             try:
                 if wait():  # the world changed since the last step: it wakes at the next
                     return None
             except Exception:  # the next step reports it
                 return None
             wake = min(wake, at)
+        if coming is None:
+            return wake
+        if not spins:
+            return None
+        ahead = coming()
+        if ahead is None:
+            return None
+        times, end = ahead
+        share = self._share()
+        for loop, fr in spins:
+            n = loop.quiet_ticks(fr, share, times)
+            wake = min(wake, times[n] if n < len(times) else end)
         return wake
+
+    def skip_ticks(self, times: Sequence[float]) -> int:
+        """Apply the interpolation ticks at ``times`` [s] (ascending) that the control unit ran
+        the servo through without stepping: all before the time :meth:`quiet_until` or
+        :meth:`spin_until` said, so the programs only wait or spin through them. A spinning
+        loop's counters advance by the ticks' iterations at once (:meth:`Spin.advance`) and the
+        clock is left at the last tick. Returns how many ticks were applied: fewer when a loop
+        turns out not quiet at one (ticks at other times than the look-ahead's: not expected),
+        which the caller then steps as usual."""
+        if not times:
+            return 0
+        spins = []
+        for run in self.running.values():
+            if run.done or run.paused:
+                continue
+            at_spin = spin.parked(run)
+            if at_spin is not None:
+                spins.append((run, *at_spin))
+        quiet = len(times)
+        if spins:
+            share = self._share()
+            quiet = min(loop.quiet_ticks(fr, share, times) for _run, loop, fr in spins)
+            for run, loop, fr in spins:
+                loop.advance(fr, share, quiet)
+                if quiet:
+                    run.step_taken = False  # (as each step that resumes it leaves it)
+        if quiet:
+            self.now = times[quiet - 1]
+        return quiet
+
+    def _share(self) -> int:
+        """Loop iterations per step of each running program: its equal part of ``budget``."""
+        runs = [run for run in self.running.values() if not run.done]
+        return max(1, self.budget // max(1, sum(not r.paused for r in runs)))
 
     @property
     def idle(self) -> bool:
@@ -383,7 +457,7 @@ class Runtime:
         # The interpreter's time per step is shared: each running program gets its part of
         # the budget (loop iterations per step, see ``budget``), so a busy program cannot
         # slow the step down however many programs poll.
-        share = max(1, self.budget // max(1, sum(not r.paused for r in runs)))
+        share = self._share()
         for run in runs:
             if run.done:  # ended by another program during this step
                 continue
