@@ -229,3 +229,53 @@ def test_a_delay_longer_than_the_blocked_limit_runs_in_blocks(tmp_path, monkeypa
     assert blocks[0] == single
     assert blocks[0]["status"] == "ENDED"
     assert blocks[4] <= 30 and blocks[5] < 20  # (blocks, cycles run one by one)
+
+
+# polling while a motion runs (ADVANCE: the program goes on during the move), then moving back
+MOVING = """PROGRAM moving
+VAR n : INTEGER
+BEGIN
+  n := 0
+  $TIMER[1] := 0
+  MOVE JOINT TO {20, -10, 15, 0, 30, 0} ADVANCE
+  WHILE $TIMER[1] < 800 DO
+    n := n + 1
+  ENDWHILE
+  WRITE LUN_CRT ('n=', n, NL)
+  MOVE JOINT TO {0, 0, 0, 0, 0, 0}
+END moving
+"""
+
+
+@pytest.mark.parametrize("fidelity", ["full", "ideal"])
+def test_polling_while_a_motion_runs(tmp_path, monkeypatch, fidelity):
+    """The motion's start and end times, the path error and the torques are those of the run
+    that steps every tick (ideal fidelity: its quiet stretches' torques are computed at once,
+    equal to rounding, as tests/integration/test_ideal_skip.py finds)."""
+    program = _write(tmp_path, MOVING)
+    runs = []
+    for skip in (False, True):
+        monkeypatch.setattr(spin, "SKIP", skip)
+        unit = ControlUnit(RunOptions(program=program, fidelity=fidelity), write=lambda t: None)
+        unit.load(program, None)
+        servo = unit.servo
+        calls = [0]
+        real = servo.run_block if fidelity == "full" else servo.cycle
+
+        def counting(*args, _real=real, **kwargs):
+            calls[0] += 1
+            return _real(*args, **kwargs)
+
+        setattr(servo, "run_block" if fidelity == "full" else "cycle", counting)
+        summary = dataclasses.asdict(unit.run())
+        summary.pop("wall_s")
+        torque = summary.pop("peak_torque_nm")
+        moves = [(e.state, e.started_at, e.ended_at) for e in unit.queue.entries()]
+        runs.append((summary, torque, moves, unit.runtime.compiled["MOVING"].cells["N"].v,
+                     calls[0]))
+    (a, ta, ma, na, ca), (b, tb, mb, nb, cb) = runs
+    assert a["status"] == "ENDED" and a["moves"] == 2
+    assert (a, ma, na) == (b, mb, nb)
+    assert ta == pytest.approx(tb, rel=1e-9, abs=1e-9)
+    assert na > 70 * 500
+    assert cb < ca / 5  # (servo blocks, or ideal cycles stepped)
