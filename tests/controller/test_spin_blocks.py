@@ -262,8 +262,8 @@ def test_polling_while_a_motion_runs(tmp_path, monkeypatch, fidelity):
         calls = [0]
         real = servo.run_block if fidelity == "full" else servo.cycle
 
-        def counting(*args, _real=real, **kwargs):
-            calls[0] += 1
+        def counting(*args, _real=real, _calls=calls, **kwargs):
+            _calls[0] += 1
             return _real(*args, **kwargs)
 
         setattr(servo, "run_block" if fidelity == "full" else "cycle", counting)
