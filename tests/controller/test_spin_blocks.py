@@ -279,3 +279,15 @@ def test_polling_while_a_motion_runs(tmp_path, monkeypatch, fidelity):
     assert ta == pytest.approx(tb, rel=1e-9, abs=1e-9)
     assert na > 70 * 500
     assert cb < ca / 5  # (servo blocks, or ideal cycles stepped)
+
+
+@pytest.mark.parametrize(("fidelity", "hz", "cost_us"), [
+    ("full", 400.0, 20.0), ("full", 250.0, 7.0), ("full", 100.0, 2000.0), ("ideal", 400.0, 3.0)])
+def test_other_tick_rates_and_statement_costs(tmp_path, monkeypatch, fidelity, hz, cost_us):
+    """Ticks of 2.5 ms (``$TIMER`` readings on the rounding half; with the 4 ms bus cycle not
+    every cycle has a tick) and 4 ms, budgets of 5 to 1333 iterations a tick."""
+    ticked, skipped = _both(_write(tmp_path, MIXED), monkeypatch, fidelity=fidelity,
+                            interpolation_hz=hz, statement_cost_us=cost_us)
+    assert skipped[0]["status"] == "ENDED"
+    # servo calls: blocks and single cycles (a tick at every cycle leaves no block to run)
+    assert sum(skipped[4:]) < sum(ticked[4:]) / 3
