@@ -788,7 +788,8 @@ class ControlUnit:
         return self._summary(status, code, message, time.perf_counter() - wall0)
 
     def _quiet_horizon(self, injections: bool = False, ticks: bool = False,
-                       need: tuple[float, float] | None = None, ahead: int = 0) -> float:
+                       need: tuple[float, float] | None = None, ahead: int = 0,
+                       begun: bool = False) -> float:
         """The earliest virtual time [s] at which anything can happen besides the motion
         running on (a program wakes, an input or a hand changes, a run limit), or -inf.
         ``injections``: a fault still to inject is one more such time (else: -inf while any
@@ -800,7 +801,7 @@ class ControlUnit:
         ``ahead``: how many coming cycles the caller could use: programs spinning in fused
         busy loops (``Runtime.spin_until``) are quiet up to the first of their ticks in them
         at which a loop may do anything else than count (0: such a program acts at its next
-        tick)."""
+        tick); ``begun``: the present cycle's tick is behind (:meth:`_begin_cycle` has run)."""
         rt, opts = self.runtime, self.options
         if (self.state is not UnitState.RUNNING or rt is None
                 or (self._injections and not injections)
@@ -810,7 +811,7 @@ class ControlUnit:
                 or (rt.idle and self.queue.idle))  # the next tick ends the run
         wake = None if busy else rt.quiet_until()
         if wake is None and not busy and ahead > 1:
-            wake = rt.spin_until(lambda: self._coming_ticks(ahead))
+            wake = rt.spin_until(lambda: self._coming_ticks(ahead, begun))
         if wake is None:  # the programs act at the next tick
             if not ticks:
                 return -math.inf
@@ -847,14 +848,15 @@ class ControlUnit:
             return None  # (a clock of another period than the unit's cycle: not this one)
         return starts
 
-    def _coming_ticks(self, k: int) -> tuple[list[float], float] | None:
-        """The interpolation ticks due in the next ``k - 1`` cycles after the one just begun
-        or about to begin (times [s], as :meth:`_begin_cycle` would find them), and the start of
-        the cycle after them, up to which the list is complete; None when not known ahead."""
+    def _coming_ticks(self, k: int, begun: bool) -> tuple[list[float], float] | None:
+        """The interpolation ticks due in the next ``k - 1`` cycles, the present one first
+        (``begun``: from the one after it: its tick is decided), as :meth:`_begin_cycle` will
+        find them (times [s]), and the start of the cycle after them, up to which the list is
+        complete; None when not known ahead."""
         starts = self._cycle_starts(k)
         if starts is None:
             return None
-        times, _next = _due_ticks(starts[:-1], self._next_tick, self._tick_s)
+        times, _next = _due_ticks(starts[1 if begun else 0:-1], self._next_tick, self._tick_s)
         return times, starts[-1]
 
     def _advance_block(self) -> bool:
@@ -878,7 +880,7 @@ class ControlUnit:
         # the blocked time) is reached at the block's last cycle at the earliest
         least = tick * (self.min_block_cycles - 1)  # the span a block needs at least
         horizon = self._quiet_horizon(injections=True, ticks=True, need=(t, least),
-                                      ahead=self.max_block_cycles + 1)
+                                      ahead=self.max_block_cycles + 1, begun=True)
         span = horizon - t - 1e-6
         if not span > least:
             return False
@@ -959,11 +961,13 @@ class ControlUnit:
         return rows, zero
 
     def _quiet_ticks(self, starts: list[float]) -> None:
-        """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block: the
-        I/O, the hands and the programs have nothing to do at them (the block ends before
-        anything can happen) but count in the loops they spin in (``Runtime.skip_ticks``), so
-        only the tick clock, the clocks they read and those counters move on."""
-        times, self._next_tick = _due_ticks(starts, self._next_tick, self._tick_s)
+        """The interpolation ticks due at the cycles starting at ``starts`` (s) of a block, but
+        its first (whose tick :meth:`_begin_cycle` decided: with ticks shorter than cycles, the
+        tick clock lags and would find it due again): the I/O, the hands and the programs have
+        nothing to do at them (the block ends before anything can happen) but count in the loops
+        they spin in (``Runtime.skip_ticks``), so only the tick clock, the clocks they read and
+        those counters move on."""
+        times, self._next_tick = _due_ticks(starts[1:], self._next_tick, self._tick_s)
         if not times:
             return
         self._skipped_ticks(times)
