@@ -260,3 +260,33 @@ def test_a_single_stepped_program_is_not_skipped():
     rt.set_single_step("main", False)
     rt.step(0.1)
     assert rt.spin_until(lambda: ([0.11, 0.12], 0.13)) == 0.13
+
+
+ROUTINE = """PROGRAM main
+VAR n, m, k, lim : INTEGER
+ROUTINE count(ms : INTEGER) : INTEGER
+VAR c : INTEGER
+BEGIN
+  c := 0
+  $TIMER[1] := 0
+  WHILE $TIMER[1] < ms DO
+    c := c + 1
+  ENDWHILE
+  RETURN(c)
+END count
+BEGIN
+  n := count(250)
+  m := count(130)
+  WRITE LUN_CRT (n, ' ', m, NL)
+END main
+"""
+
+
+def test_a_routine_spinning_on_its_local_counter_and_parameter():
+    """The loop's frame is the routine's: its local counter advances, its parameter bounds it."""
+    reference = _reference([ROUTINE], 500, 0.01, 100)
+    skipped = _skipping([ROUTINE], 500, 0.01, 100)
+    assert reference[-1][2] == "12500 6500\n"
+    assert len(skipped) <= 6
+    for i, row in skipped.items():
+        assert row == reference[i]
