@@ -18,6 +18,11 @@ block's ``plain``), and two fused forms go further, both exact:
   too); otherwise the iterations run one by one and report the uninitialized variable or the
   overflow at the iteration, line and column the general form reports it.
 
+Between two slices such a loop with closed-form counters (or an empty body) is *parked*: it
+leaves its :class:`~interpreter.spin.Spin` on the program run, so the runtime can tell which of
+the coming ticks it only counts through and the control unit can run the servo through them in
+long blocks (``Runtime.spin_until`` / ``skip_ticks``, interpreter/spin.py).
+
 :data:`FUSE` (True) turns the fused forms and the plain-call bodies off when False: the tests
 compare both on random programs.
 """
