@@ -291,3 +291,56 @@ def test_other_tick_rates_and_statement_costs(tmp_path, monkeypatch, fidelity, h
     assert skipped[0]["status"] == "ENDED"
     # servo calls: blocks and single cycles (a tick at every cycle leaves no block to run)
     assert sum(skipped[4:]) < sum(ticked[4:]) / 3
+
+
+# the other program waits for an input the I/O scenario sets at 0.37 s and pulses an output
+WATCHER = """PROGRAM watcher
+BEGIN
+  WAIT FOR $DIN[1]
+  PULSE $DOUT[2] FOR 90
+  WRITE LUN_CRT ('input at ', $TIMER[1] > 0, NL)
+END watcher
+"""
+
+POLL_IO = """PROGRAM pollio
+VAR n : INTEGER
+BEGIN
+  n := 0
+  ACTIVATE watcher
+  $TIMER[1] := 0
+  WHILE $TIMER[1] < 800 DO
+    n := n + 1
+  ENDWHILE
+  WRITE LUN_CRT ('n=', n, ' out ', $DOUT[2], NL)
+END pollio
+"""
+
+IO = """[[event]]
+at = 0.37
+set = "$DIN[1]"
+value = true
+"""
+
+
+@pytest.mark.parametrize("fidelity", ["full", "ideal"])
+def test_an_input_event_and_a_pulse_seen_by_another_program(tmp_path, monkeypatch, fidelity):
+    main = _write(tmp_path, POLL_IO)
+    watcher = _write(tmp_path, WATCHER)
+    io = tmp_path / "pollio.io.toml"
+    io.write_text(IO)
+    ticked, skipped = _both(main, monkeypatch, fidelity=fidelity, programs=(watcher,), io_file=io)
+    assert skipped[0]["status"] == "ENDED" and skipped[0]["io_changes"] >= 3
+    assert "input at TRUE" in skipped[2] and "out FALSE" in skipped[2]
+    counted = 4 if fidelity == "full" else 5
+    assert skipped[counted] < ticked[counted] / 3
+
+
+def test_a_fault_injected_while_a_program_spins(tmp_path, monkeypatch):
+    """The drive fault at 0.45 s ends the run at the same cycle, the counter where it was."""
+    from vrc.controller.unit import Injection
+
+    ticked, skipped = _both(_write(tmp_path, POLL.format(start=0, ms=1000)), monkeypatch,
+                            inject=(Injection.parse("drive:2@0.45"),))
+    assert skipped[0]["status"] == "FAULT"
+    assert 0 < skipped[1]["POLL"]["N"] < 50 * 500
+    assert skipped[4] < ticked[4] / 3
