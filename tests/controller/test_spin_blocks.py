@@ -335,12 +335,14 @@ def test_an_input_event_and_a_pulse_seen_by_another_program(tmp_path, monkeypatc
     assert skipped[counted] < ticked[counted] / 3
 
 
-def test_a_fault_injected_while_a_program_spins(tmp_path, monkeypatch):
-    """The drive fault at 0.45 s ends the run at the same cycle, the counter where it was."""
+@pytest.mark.parametrize("fault", ["drive:2@0.45", "heartbeat:3@0.41", "tpdo:3@0.41",
+                                   "node:3@0.41", "estop:0@0.41"])
+def test_a_fault_injected_while_a_program_spins(tmp_path, monkeypatch, fault):
+    """The fault ends the run at the same cycle, the counter where it was."""
     from vrc.controller.unit import Injection
 
     ticked, skipped = _both(_write(tmp_path, POLL.format(start=0, ms=1000)), monkeypatch,
-                            inject=(Injection.parse("drive:2@0.45"),))
+                            inject=(Injection.parse(fault),))
     assert skipped[0]["status"] == "FAULT"
     assert 0 < skipped[1]["POLL"]["N"] < 50 * 500
     assert skipped[4] < ticked[4] / 3
