@@ -111,9 +111,12 @@ class DriveNode:
         self.heartbeat_enabled = True
         self.persistent_fault = False
         self.fault_reason = ""
-        self.tpdos: list[Pdo] = []
-        self.tpdo_needs: frozenset = frozenset()
-        self.rpdos: list[Pdo] = []
+        self._tpdos: list[Pdo] = []
+        self._tpdo_needs: frozenset = frozenset()
+        self._rpdos: list[Pdo] = []
+        # PDOs (tpdo, number) whose parameters were written since they were compiled: compiled
+        # again when next read (the SDO configuration writes about 30 parameters per node)
+        self._stale_pdos: set[tuple[bool, int]] = set()
         self.prev_cw = 0
         self._cw_memo: tuple | None = None
         self.rated = params.rated_torque  # motor N·m per 1000 ‰
@@ -179,6 +182,28 @@ class DriveNode:
         self.system.send(cob_heartbeat(self.node_id), b"\x00", self)
         self.nmt_state = NmtState.PRE_OPERATIONAL
 
+    @property
+    def tpdos(self) -> list[Pdo]:
+        """TPDOs 1..4 compiled from their parameter objects (0x1800.., 0x1A00..)."""
+        if self._stale_pdos:
+            self._compile_stale()
+        return self._tpdos
+
+    @property
+    def rpdos(self) -> list[Pdo]:
+        """RPDOs 1..4 compiled from their parameter objects (0x1400.., 0x1600..)."""
+        if self._stale_pdos:
+            self._compile_stale()
+        return self._rpdos
+
+    @property
+    def tpdo_needs(self) -> frozenset:
+        """The computed objects the SYNC path refreshes for the valid TPDOs besides statusword
+        and position actual."""
+        if self._stale_pdos:
+            self._compile_stale()
+        return self._tpdo_needs
+
     def compile_pdos(self) -> None:
         """Rebuild all PDOs from their parameter objects."""
         values = self.values
@@ -186,39 +211,51 @@ class DriveNode:
         def value(index: int, sub: int) -> int:
             return values[(index, sub)]
 
-        self.rpdos = [compile_pdo(k, False, value, self._dtype) for k in (1, 2, 3, 4)]
-        old = {p.number: p for p in self.tpdos}
-        self.tpdos = [compile_pdo(k, True, value, self._dtype) for k in (1, 2, 3, 4)]
-        for p in self.tpdos:
+        self._stale_pdos.clear()
+        self._rpdos = [compile_pdo(k, False, value, self._dtype) for k in (1, 2, 3, 4)]
+        old = {p.number: p for p in self._tpdos}
+        self._tpdos = [compile_pdo(k, True, value, self._dtype) for k in (1, 2, 3, 4)]
+        for p in self._tpdos:
             if p.number in old:
                 p.drop = old[p.number].drop
-        self.tpdo_needs = _tpdo_needs(self.tpdos)
+        self._tpdo_needs = _tpdo_needs(self._tpdos)
         self.system.rebuild_dispatch()
 
     def _recompile_pdo(self, tpdo: bool, number: int) -> None:
-        """PDO ``number`` rebuilt after a write to its parameters, with what
-        :meth:`compile_pdos` would leave: when the other PDOs are pristine (unused since
-        compiled, so that a recompile would give them the same state) only this one, and the
-        dispatch rebuilt only when the PDO is or was valid (an invalid PDO is nowhere in it).
-        The SDO configuration at start-up writes about 30 PDO parameters per node: this keeps
-        it from recompiling 8 PDOs and relinking the whole bus at each."""
-        index = number - 1
-        pdos = self.tpdos if tpdo else self.rpdos
-        others = [p for p in self.rpdos + self.tpdos if p is not pdos[index]]
+        """A write to PDO ``number``'s parameters: the PDO is compiled again when next read
+        (:meth:`_compile_stale`) and the system's dispatch derived again before its next use.
+        Nothing reads a PDO in between (every reader goes through :attr:`tpdos` /
+        :attr:`rpdos`, the system's links through its own staleness check), so the many
+        writes of a re-mapping cost one compile, not one per write."""
+        self._stale_pdos.add((tpdo, number))
+        self.system.rebuild_dispatch()
+
+    def _compile_stale(self) -> None:
+        """The PDOs written since compiled, rebuilt with what recompiling each one after its
+        write would have left (and :meth:`compile_pdos` leaves): when every other PDO is
+        pristine (unused since compiled, so that a recompile would give it the same state)
+        only the written ones, else all of them."""
+        stale = self._stale_pdos
+        others = [p for p in self._rpdos + self._tpdos if (p.tpdo, p.number) not in stale]
         if not all(_pristine(p) for p in others):
             self.compile_pdos()
             return
         values = self.values
-        old = pdos[index]
-        new = compile_pdo(number, tpdo, lambda i, s: values[(i, s)], self._dtype)
-        if tpdo:
-            new.drop = old.drop
-            self.tpdos = [new if k == index else p for k, p in enumerate(self.tpdos)]
-            self.tpdo_needs = _tpdo_needs(self.tpdos)
-        else:
-            self.rpdos = [new if k == index else p for k, p in enumerate(self.rpdos)]
-        if old.valid or new.valid:
-            self.system.rebuild_dispatch()
+
+        def value(index: int, sub: int) -> int:
+            return values[(index, sub)]
+
+        tpdos, rpdos = list(self._tpdos), list(self._rpdos)
+        for tpdo, number in stale:
+            new = compile_pdo(number, tpdo, value, self._dtype)
+            if tpdo:
+                new.drop = tpdos[number - 1].drop
+                tpdos[number - 1] = new
+            else:
+                rpdos[number - 1] = new
+        stale.clear()
+        self._tpdos, self._rpdos = tpdos, rpdos
+        self._tpdo_needs = _tpdo_needs(tpdos)
 
     def _dtype(self, index: int, sub: int) -> int:
         return self.meta[(index, sub)].data_type
@@ -375,6 +412,8 @@ class DriveNode:
                 node, ms = (entry >> 16) & 0x7F, entry & 0xFFFF
                 if node and ms:
                     self.consumers.append([node, ms / 1000.0, None])
+            self.system.rebuild_dispatch()
+        elif index == 0x1005:  # the SYNC COB-ID: the dispatch of SYNC frames changes
             self.system.rebuild_dispatch()
         elif index == 0x1003 and sub == 0:
             for k in range(1, 9):

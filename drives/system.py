@@ -18,6 +18,7 @@ from vrc.drives.bus import LockstepBus, LockstepFrame, accounting_state, set_acc
 from vrc.drives.cia402 import (
     COB_NMT,
     COB_SYNC,
+    PDO_NOT_VALID,
     EmcyCode,
     NmtState,
     State402,
@@ -45,6 +46,9 @@ from vrc.drives.supervision import SyncWatch, rpdo_length_error, rpdo_length_ok
 from vrc.drives.timing import FrameSpec
 
 _OP = NmtState.OPERATIONAL
+_SYNC_COB = (0x1005, 0)  # COB-ID SYNC
+_RPDO_COMM_IDS = tuple((0x1400 + k, 1) for k in range(4))  # the RPDOs' COB-ID entries
+_EXTENDED = 1 << 29  # a PDO COB-ID's frame bit: 29-bit identifier
 _OE, _QSA = State402.OPERATION_ENABLED, State402.QUICK_STOP_ACTIVE
 _SW_BASE = {state: bits | _SW_REMOTE for state, bits in _STATE_BITS.items()}
 # the computed objects a TPDO may map, as column codes of DriveSystem._columns
@@ -142,9 +146,14 @@ class DriveSystem:
         self._event_tpdos = False
         self._notifier: can.Notifier | None = None
         self._lockstep = isinstance(bus, LockstepBus)
-        self.direct_version = 0
-        self.direct_static = False
-        self.direct_rpdos: dict[int, tuple] = {}
+        # The dispatch table and the direct-exchange links below are derived from the nodes'
+        # PDOs, heartbeat consumers and SYNC COB-IDs. A change only marks them stale
+        # (rebuild_dispatch); they are derived again before the next use (_fresh): the SDO
+        # configuration at start-up changes them about 40 times between two uses.
+        self._stale = False
+        self._direct_version = 0
+        self._direct_static = False
+        self._direct_rpdos: dict[int, tuple] = {}
         self._direct_tpdos: list = []
         self._direct_rx: list = []
         self._needed: frozenset = frozenset()
@@ -164,6 +173,8 @@ class DriveSystem:
             for i, (nid, p) in enumerate(zip(ids, params, strict=True))
         ]
         self._by_id = {node.node_id: node for node in self.nodes}
+        self._sdo_handlers = {cob_sdo_rx(node.node_id): self._sdo_handler(node)
+                              for node in self.nodes}
         self._node_ids = [node.node_id for node in self.nodes]
         self._silent_boot = True
         for node in self.nodes:
@@ -173,7 +184,7 @@ class DriveSystem:
         lp = self.loops
         for i, qi in enumerate(self.plant.q.tolist()):
             lp.enc[i] = lp.p_dem[i] = round(qi * lp.kc[i])
-        self.rebuild_dispatch()
+        self._rebuild()
         self.hub = bus.hub if isinstance(bus, LockstepBus) else None
         if isinstance(bus, LockstepBus):
             bus.set_receive_callback(self.on_message)
@@ -203,13 +214,59 @@ class DriveSystem:
             raise ConfigurationError(f"no drive with node id {node_id}") from None
 
     def rebuild_dispatch(self) -> None:
-        """Recompute the COB-ID → handler table (after PDO or heartbeat-consumer changes)."""
-        if not self._ready:
-            return
+        """The COB-ID → handler table and the direct-exchange links are to be derived again
+        (after PDO or heartbeat-consumer changes), before their next use (:meth:`_fresh`)."""
+        if self._ready:
+            self._stale = True
+
+    def _fresh(self) -> None:
+        """Derive the dispatch table and the links again if a change made them stale (every
+        entry point that uses them calls this first; the hot ones test ``_stale`` inline)."""
+        if self._stale:
+            self._stale = False
+            self._rebuild()
+
+    def _sdo_alone(self, cob: int) -> bool:
+        """Only its node's SDO server would handle a frame on the SDO COB-ID ``cob`` in the
+        table derived now: no SYNC COB-ID and no valid RPDO of any node is ``cob`` (read from
+        the objects, as compiling them would give it: the PDOs stay uncompiled meanwhile)."""
+        for node in self.nodes:
+            v = node.values
+            if v[_SYNC_COB] & 0x7FF == cob:
+                return False
+            for key in _RPDO_COMM_IDS:
+                raw = v[key]
+                if not raw & PDO_NOT_VALID and raw & (
+                        0x1FFFFFFF if raw & _EXTENDED else 0x7FF) == cob:
+                    return False
+        return True
+
+    @property
+    def direct_version(self) -> int:
+        """Changes with every derivation of the links (a master re-checks its layouts then)."""
+        if self._stale:
+            self._fresh()
+        return self._direct_version
+
+    @property
+    def direct_static(self) -> bool:
+        """The links the direct exchange relies on hold (see :meth:`_link_direct`)."""
+        self._fresh()
+        return self._direct_static
+
+    @property
+    def direct_rpdos(self) -> dict[int, tuple]:
+        """RPDO COB-ID → ((node, pdo), ...) the direct exchange feeds (:meth:`_link_direct`)."""
+        self._fresh()
+        return self._direct_rpdos
+
+    def _rebuild(self) -> None:
+        """Derive the COB-ID → handler table and the direct-exchange links."""
         table: dict[int, list] = {COB_NMT: [self._on_nmt]}
         event = False
         for node in self.nodes:
-            table.setdefault(cob_sdo_rx(node.node_id), []).append(self._sdo_handler(node))
+            table.setdefault(cob_sdo_rx(node.node_id), []).append(
+                self._sdo_handlers[cob_sdo_rx(node.node_id)])
             table.setdefault(node.values[(0x1005, 0)] & 0x7FF, []).append(None)
             for pdo in node.rpdos:
                 if pdo.valid:
@@ -230,7 +287,7 @@ class DriveSystem:
         valid TPDO is synchronous on every SYNC, every valid RPDO's COB-ID reaches RPDO
         handlers only. ``direct_version`` changes with every rebuild (a master re-checks its
         layouts then)."""
-        self.direct_version += 1
+        self._direct_version += 1
         self._direct_tpdos = [(node, pdo) for node in self.nodes for pdo in node.tpdos
                               if pdo.valid]
         rpdos: dict[int, list] = {}
@@ -238,10 +295,10 @@ class DriveSystem:
             for pdo in node.rpdos:
                 if pdo.valid:
                     rpdos.setdefault(pdo.cob_id, []).append((node, pdo))
-        self.direct_rpdos = {cob: tuple(targets) for cob, targets in rpdos.items()
+        self._direct_rpdos = {cob: tuple(targets) for cob, targets in rpdos.items()
                              if len(table.get(cob, ())) == len(targets) and not any(
                                  p.extended or not p.synchronous for _, p in targets)}
-        self._direct_rx = [pdo for targets in self.direct_rpdos.values() for _, pdo in targets]
+        self._direct_rx = [pdo for targets in self._direct_rpdos.values() for _, pdo in targets]
         self._needed = frozenset(_COLUMN[k] for node in self.nodes for k in node.tpdo_needs
                                  if k in _COLUMN)
         plans = [tuple(_COLUMN.get(k) for k in pdo.keys) for _, pdo in self._direct_tpdos]
@@ -254,7 +311,7 @@ class DriveSystem:
         # the valid RPDOs, the only ones a frame can leave pending (SYNC path)
         self._valid_rpdos = [(node, pdo) for node in self.nodes for pdo in node.rpdos
                              if pdo.valid]
-        self.direct_static = (
+        self._direct_static = (
             table.get(COB_SYNC) == [self._on_sync]
             and all(node.values[(0x1005, 0)] & 0x7FF == COB_SYNC for node in self.nodes)
             and all(p.trans_type == 1 and not p.extended for _, p in self._direct_tpdos)
@@ -265,6 +322,12 @@ class DriveSystem:
         """Handle one received frame (the lock-step callback or the Notifier listener)."""
         if msg.is_error_frame or msg.is_remote_frame:
             return
+        if self._stale:  # an SDO request changes nothing its own handling needs: no rebuild
+            sdo = self._sdo_handlers.get(msg.arbitration_id)
+            if sdo is not None and self._sdo_alone(msg.arbitration_id):
+                sdo(msg)
+                return
+            self._fresh()
         handlers = self._dispatch.get(msg.arbitration_id)
         if handlers is not None:
             for handler in handlers:
@@ -374,7 +437,9 @@ class DriveSystem:
         """The next SYNC and RPDOs may be exchanged directly (:meth:`direct_sync`): the links
         of :meth:`_link_direct` hold, every node is alive and OPERATIONAL, no TPDO is to be
         lost (fault injection), no RPDO length error is pending, no auto-advance."""
-        if not self.direct_static or self.auto_advance:
+        if self._stale:
+            self._fresh()
+        if not self._direct_static or self.auto_advance:
             return False
         if not all([node.alive and node.nmt_state is _OP and not node.rpdo_length_errors
                     for node in self.nodes]):
@@ -384,6 +449,7 @@ class DriveSystem:
     def direct_tpdo_layout(self) -> list[tuple[int, int, str, bool]]:
         """(COB-ID, payload bytes, struct format, FD) of each TPDO :meth:`direct_sync` answers
         with, in its order (node order, then PDO number)."""
+        self._fresh()
         return [(pdo.cob_id, pdo.packer.size, pdo.packer.format, node.can_fd)
                 for node, pdo in self._direct_tpdos]
 
@@ -392,6 +458,8 @@ class DriveSystem:
         answered with the TPDO values instead of frames: one tuple per TPDO, in the order of
         :meth:`direct_tpdo_layout` (the master accounts their frames on the hub). Only when
         :meth:`direct_ready`."""
+        if self._stale:
+            self._fresh()
         self.sync_watch.seen_all(self._node_ids, self.time)  # (every node is OPERATIONAL)
         self._sync_work(refresh=False, watch=False)  # the nodes' objects: for frames only
         cols = self._columns(self._needed_direct)
@@ -407,7 +475,8 @@ class DriveSystem:
     def direct_receivers(self) -> list[tuple[int, int]]:
         """(COB-ID, node id) of every RPDO receiver :meth:`direct_rpdo` feeds, in its order
         (the COB-IDs of :attr:`direct_rpdos`, each with its receivers)."""
-        return [(cob, node.node_id) for cob, targets in self.direct_rpdos.items()
+        self._fresh()
+        return [(cob, node.node_id) for cob, targets in self._direct_rpdos.items()
                 for node, _ in targets]
 
     def direct_rpdo(self, values: Sequence[tuple]) -> None:
@@ -415,6 +484,8 @@ class DriveSystem:
         tuple per receiver of :meth:`direct_receivers`, in that order; every COB-ID of
         :attr:`direct_rpdos` sent once): stored for the next SYNC, as the frames' handlers
         do (synchronous PDOs)."""
+        if self._stale:
+            self._fresh()
         for pdo, v in zip(self._direct_rx, values, strict=True):
             pdo.pending = v
 
@@ -592,6 +663,8 @@ class DriveSystem:
             raise ConfigurationError(
                 f"advance({period_s}) is not a multiple of the inner step {self.h}"
             )
+        if self._stale:  # (its supervision sends the event-driven TPDOs)
+            self._fresh()
         lp = self.loops
         plant = self.plant
         locked = lp.locked
@@ -832,6 +905,7 @@ class DriveSystem:
         per node, RPDOs of set-points only, each latched at the next SYNC (pending) with ``cw``
         leaving the state machine as it is, every node a SYNC consumer, heartbeat consumers of
         the master only."""
+        self._fresh()
         lp = self.loops
         if not (self.compiled and self.plant.compiled and self._lockstep and self.hub is not None
                 and self.hub.timing is not None and not self._event_tpdos
@@ -993,11 +1067,13 @@ class DriveSystem:
     def supervise_after(self) -> None:
         """The supervision at the end of the last cycle of a block that ended where it acts
         (:meth:`run_steady`), as :meth:`advance` runs it."""
+        self._fresh()
         self._supervise()
 
     def steady_answer(self, tx_row: np.ndarray) -> list[tuple]:
         """The answer :meth:`direct_sync` gave at a block's cycle whose TPDO values are
         ``tx_row`` (N_TX, n) (:meth:`run_steady`)."""
+        self._fresh()
         cols = tx_row.astype(np.int64).tolist()
         return list(zip(*[cols[_STEADY_COLUMNS[c]] for c in self._direct_zip], strict=True))
 

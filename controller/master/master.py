@@ -1,9 +1,11 @@
 """The CANopen master: boot, SDO configuration, then per cycle SYNC → TPDOs → law → RPDOs.
 
 Start-up (NMT boot-up check, SDO writes of mode, limits, interpolation period, heartbeat and PDO
-mapping) goes through the ``canopen`` package's SDO client. The cyclic path is hand-made and lean:
-TPDOs are stored raw on reception and unpacked with precompiled structs when the cycle reads them,
-RPDOs are packed from NumPy arrays (see :mod:`vrc.controller.master.pdo`).
+mapping) goes through the ``canopen`` package's SDO client, or on the lock-step bus through
+:class:`~vrc.controller.master.lean_sdo.LockstepSdo`, which puts the same frames on the bus at a
+fifth of the cost (``MasterConfig.sdo_reference`` keeps canopen's client). The cyclic path is
+hand-made and lean: TPDOs are stored raw on reception and unpacked with precompiled structs when
+the cycle reads them, RPDOs are packed from NumPy arrays (see :mod:`vrc.controller.master.pdo`).
 
 The master is driven from outside, once per bus cycle::
 
@@ -35,6 +37,7 @@ import numpy as np
 from canopen.sdo import SdoClient, SdoVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 from vrc.controller.master.errors import BootError, ConfigurationError
+from vrc.controller.master.lean_sdo import LockstepSdo
 from vrc.controller.master.pdo import SHARED_RPDO_COB, NodeImage, PdoLayout, build_images
 from vrc.controller.master.state import CycleFeedback, MasterConfig, MasterState
 from vrc.controller.master.supervision import Fault, FaultKind, HeartbeatConsumer, decode_emcy
@@ -194,6 +197,9 @@ class CanopenMaster:
             client.network = self.network
             self.network.subscribe(client.tx_cobid, client.on_response)
             self.sdo_clients[node] = client
+        # expedited transfers without canopen's streams where answers come inside send
+        self._lean_sdo = LockstepSdo(bus, self.sdo_clients) if isinstance(bus, LockstepBus) \
+            and not config.sdo_reference else None
         self._notifier: can.Notifier | None = None
         self._drives = None  # in-process drives for the direct exchange (attach_drives)
         self._link: _DirectLink | None = None
@@ -277,6 +283,10 @@ class CanopenMaster:
             return
         if func == 0x080 and node in self._slot:
             self._on_emcy(node, msg)
+            return
+        lean = self._lean_sdo
+        if lean is not None and cob == lean.expect:
+            lean.on_reply(msg.data)
             return
         self.network.notify(cob, msg.data, msg.timestamp)
 
@@ -382,6 +392,8 @@ class CanopenMaster:
 
     def _write(self, node: int, index: int, sub: int, value: int) -> None:
         try:
+            if self._lean_sdo is not None and self._lean_sdo.download(node, index, sub, value):
+                return
             var = self.sdo_clients[node][index]
             var = var[sub] if not isinstance(var, SdoVariable) else var
             var.raw = value
@@ -395,6 +407,8 @@ class CanopenMaster:
 
     def _read(self, node: int, index: int, sub: int) -> int:
         try:
+            if self._lean_sdo is not None:
+                return int(self._lean_sdo.upload(node, index, sub))
             var = self.sdo_clients[node][index]
             var = var[sub] if not isinstance(var, SdoVariable) else var
             return int(var.raw)

@@ -41,6 +41,9 @@ class MasterConfig:
     # heartbeat_consumer_s: a master that dies makes the drives stop on their own.
     master_node: int = 0x7F
     master_heartbeat_ms: int | None = None
+    # True: every SDO transfer through canopen's SdoClient (the reference path), also on the
+    # lock-step bus, where expedited ones otherwise go the lean way (master/lean_sdo.py)
+    sdo_reference: bool = False
 
 
 @dataclass(frozen=True)
