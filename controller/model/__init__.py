@@ -5,12 +5,13 @@ Entry point: :func:`load_robot` (a built-in name or a path to a TOML file).
 
 from __future__ import annotations
 
+import copy
 from functools import lru_cache
 from pathlib import Path
 
 from vrc.controller.errors import RobotFileError, UnreachableError
 from vrc.controller.model.robot import Gains, Robot
-from vrc.controller.model.spec import RobotSpec, parse_robot_file
+from vrc.controller.model.spec import RobotSpec, parse_robot_data, parse_robot_file
 
 __all__ = ["BUILTIN_DIR", "DEFAULT_ROBOT", "Gains", "Robot", "RobotSpec", "UnreachableError",
            "builtin_names", "load_robot", "load_spec"]
@@ -40,10 +41,32 @@ def _is_closed_chain(path: Path) -> bool:
     return isinstance(robot, dict) and robot.get("kind") == "fivebar"
 
 
+def _stamp(path: Path) -> tuple[int, int]:
+    """The version of a file the caches below are keyed on: modification time ns, size."""
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
+
+
 @lru_cache(maxsize=32)
-def _spec_from_file(path: str, mtime: float) -> RobotSpec:
-    del mtime  # part of the cache key only
-    return parse_robot_file(path)
+def _file_data(path: str, stamp: tuple[int, int]) -> dict | None:
+    """The TOML of the robot file ``path`` (resolved), parsed once per process and version
+    (``stamp``): the kind check and the spec share it (None: not readable as TOML; the
+    parsers say why). Shared: read only."""
+    del stamp  # part of the cache key only
+    import tomllib
+
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+
+@lru_cache(maxsize=32)
+def _spec_from_file(path: str, stamp: tuple[int, int]) -> RobotSpec:
+    data = _file_data(path, stamp)
+    if data is None:
+        return parse_robot_file(path)  # (raises, naming the reason)
+    return parse_robot_data(data, path)
 
 
 def load_spec(name_or_path: str | Path) -> RobotSpec:
@@ -58,7 +81,7 @@ def load_spec(name_or_path: str | Path) -> RobotSpec:
                                  " or give a path to a .toml robot file)")
     if not path.is_file():
         raise RobotFileError(f"{path}: robot file not found")
-    return _spec_from_file(str(path.resolve()), path.stat().st_mtime)
+    return _spec_from_file(str(path.resolve()), _stamp(path))
 
 
 def load_robot(name_or_path: str | Path) -> Robot:
@@ -67,17 +90,15 @@ def load_robot(name_or_path: str | Path) -> Robot:
     A file whose ``[robot] kind`` is ``"fivebar"`` gives a :class:`~.fivebar.FiveBar`."""
     path = _path_of(name_or_path)
     if path is not None:
-        import tomllib
-
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            data = _file_data(str(path.resolve()), _stamp(path))
+        except OSError:
             data = None  # load_spec reports it
         if isinstance(data, dict) and isinstance(data.get("robot"), dict) \
                 and data["robot"].get("kind") == "fivebar":
             from vrc.controller.model.fivebar import load_fivebar
 
-            return load_fivebar(path, data)
+            return load_fivebar(path, copy.deepcopy(data))  # (its own copy of the shared data)
     return Robot(load_spec(name_or_path))
 
 

@@ -81,8 +81,8 @@ import numpy as np
 from vrc.controller.errors import RobotFileError
 from vrc.controller.toml_table import TomlTable
 
-__all__ = ["TASK_ROWS", "CartesianSpec", "GainSpec", "JointSpec", "RobotSpec", "parse_robot_file",
-           "parse_robot_text"]
+__all__ = ["TASK_ROWS", "CartesianSpec", "GainSpec", "JointSpec", "RobotSpec", "parse_robot_data",
+           "parse_robot_file", "parse_robot_text"]
 
 
 @dataclass(frozen=True)
@@ -299,6 +299,12 @@ def parse_robot_text(text: str, source: str = "<robot>") -> RobotSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RobotFileError(f"{source}: not valid TOML: {exc}") from None
+    return parse_robot_data(data, source)
+
+
+def parse_robot_data(data: dict, source: str = "<robot>") -> RobotSpec:
+    """Validate the parsed TOML ``data`` of a robot file (only read, never changed); raises
+    :class:`RobotFileError`."""
     top = TomlTable(source, data, "", RobotFileError)
     top.keys(_TOP_KEYS)
     robot = top.table("robot")
