@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -340,19 +341,79 @@ def write_eds(path: str | Path, values: Mapping[tuple[int, int], object] | None 
 
 @functools.lru_cache(maxsize=1)
 def _parsed() -> canopen.ObjectDictionary:
-    # The EDS is parsed once per process (~20 ms each, 12 times per run before: 6 drives and
-    # the master's 6 remote nodes); node ids differ only in the $NODEID-relative defaults.
-    return canopen.import_od(str(EDS_PATH), _BASE_ID)
+    # Made once per process (imported_od: not parsed); node ids differ only in the
+    # $NODEID-relative defaults.
+    return imported_od()
 
 
 _BASE_ID = 1
 
 
+def imported_od() -> canopen.ObjectDictionary:
+    """The shipped EDS as ``canopen.import_od(EDS_PATH, 1)`` gives it, built from
+    :data:`OBJECTS`, which the file is written from (:func:`write_eds`), instead of parsed:
+    about 1 ms instead of 25 ms of every run's start. The same objects, in the file's order,
+    with every attribute the import sets (defaults converted for node 1, ``relative`` for
+    $NODEID defaults); only the file's [FileInfo] (its creation date) is not carried. A test
+    holds it equal to canopen's parse."""
+    od = build_od()
+    od.node_id = None  # (the file has no [DeviceComissioning] section)
+    info = od.device_information
+    info.allowed_baudrates = {int(rate) for rate in info.allowed_baudrates}
+    info.granularity = bool(info.granularity)
+    objects = sorted(od.indices.values(), key=_file_order)
+    od.indices, od.names = {}, {}
+    for obj in objects:
+        od.add_object(obj)
+        members = getattr(obj, "subindices", None)
+        if members is None:
+            _as_imported(obj)
+            continue
+        subs = [members[k] for k in sorted(members)]
+        obj.subindices, obj.names = {}, {}
+        for var in subs:
+            _as_imported(var)
+            obj.add_member(var)
+    return od
+
+
+def _file_order(obj) -> tuple[int, int]:
+    """The order of the sections ``canopen.export_od`` writes, which its import adds: dummy
+    entries, mandatory objects (0x1000, 0x1001, 0x1018), optional ones, manufacturer ones
+    (0x2000-0x5FFF), each by index."""
+    i = obj.index
+    if i < 0x1000:
+        return 0, i
+    if i in (0x1000, 0x1001, 0x1018):
+        return 1, i
+    return (3 if 0x2000 <= i < 0x6000 else 2), i
+
+
+def _as_imported(var: canopen.objectdictionary.ODVariable) -> None:
+    """The attributes canopen's EDS import derives from a variable's text: the converted
+    default (node :data:`_BASE_ID`) and ``relative`` (the limits are the table's integers, as
+    the import reads them back)."""
+    raw = getattr(var, "default_raw", None)  # (set only where the file has a default)
+    if raw is not None:
+        var.relative = "$NODEID" in raw
+        var.default = _converted(var.data_type, raw)
+
+
+def _converted(data_type: int, raw: str) -> object:
+    """A default's value as the EDS import converts its text (``$NODEID`` = node 1)."""
+    if data_type == VSTR:
+        return raw
+    text = raw.replace(" ", "").upper()
+    if "$NODEID" in text:
+        return int(re.sub(r"\+?\$NODEID\+?", "", text), 0) + _BASE_ID
+    return int(text, 0)
+
+
 @functools.lru_cache(maxsize=128)
 def load_od(node_id: int) -> canopen.ObjectDictionary:
     """The shipped EDS as ``canopen.import_od`` gives it for ``node_id`` (cached; do not mutate):
-    the one parsed dictionary with its $NODEID-relative defaults (COB-IDs) re-based on
-    ``node_id``; every other object is shared between the node ids."""
+    the one dictionary (:func:`imported_od`) with its $NODEID-relative defaults (COB-IDs)
+    re-based on ``node_id``; every other object is shared between the node ids."""
     base = _parsed()
     if node_id == _BASE_ID:
         return base

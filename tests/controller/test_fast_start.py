@@ -1,6 +1,6 @@
 """Fast start: `vrc check` imports no numpy and no other command (no heavy package either:
-test_check_start.py), `vrc --help` lists every command, and a run parses the EDS once per
-process (not once per node and side)."""
+test_check_start.py), `vrc --help` lists every command, and a run does not parse the EDS (its
+dictionary is built from the table the file is written from, drives/eds.py)."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def test_the_shared_dictionary_equals_canopens_own_parse_for_every_node_id():
         assert dump(eds.load_od(node_id)) == dump(canopen.import_od(str(eds.EDS_PATH), node_id))
 
 
-def test_a_run_parses_the_eds_once(monkeypatch):
+def test_a_run_does_not_parse_the_eds(monkeypatch):
     import canopen.node.base
     from vrc.controller.model import load_robot
     from vrc.controller.servo import ControlLaw
@@ -70,4 +70,4 @@ def test_a_run_parses_the_eds_once(monkeypatch):
         sim.start(robot.home)
     finally:
         sim.close()
-    assert len(calls) == 1
+    assert calls == []  # (the dictionary is equal to canopen's parse: test_eds_built.py)
