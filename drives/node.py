@@ -5,6 +5,7 @@ supervision and EMCY. The numeric inner loops of all axes live in :class:`drives
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from typing import TYPE_CHECKING
@@ -80,6 +81,23 @@ def _pristine(pdo: Pdo) -> bool:
         and pdo.pending is None and (pdo.tpdo or pdo.drop == 0)
 
 
+@functools.lru_cache(maxsize=128)
+def _entries(node_id: int) -> tuple:
+    """Node ``node_id``'s object dictionary, its entries (index, sub) → variable, and the EDS
+    defaults (0 where none) of the communication objects (below 0x2000) and of the others."""
+    od = load_od(node_id)
+    meta = {}
+    for obj in od.values():
+        if hasattr(obj, "subindices"):
+            for sub, var in obj.subindices.items():
+                meta[(obj.index, sub)] = var
+        else:
+            meta[(obj.index, 0)] = obj
+    defaults = {key: var.default if var.default is not None else 0 for key, var in meta.items()}
+    return (od, meta, {k: v for k, v in defaults.items() if k[0] < 0x2000},
+            {k: v for k, v in defaults.items() if k[0] >= 0x2000})
+
+
 class DriveNode:
     """A CiA 402 servo drive with node id ``node_id`` driving axis ``axis`` of ``system``."""
 
@@ -95,14 +113,8 @@ class DriveNode:
         self.params = params
         self.can_fd = can_fd
         self.max_pdo_bits = 512 if can_fd else 64
-        self.od = load_od(node_id)
-        self.meta = {}
-        for obj in self.od.values():
-            if hasattr(obj, "subindices"):
-                for sub, var in obj.subindices.items():
-                    self.meta[(obj.index, sub)] = var
-            else:
-                self.meta[(obj.index, 0)] = obj
+        # (shared by the nodes with this id: read only)
+        self.od, self.meta, self._comm_defaults, self._app_defaults = _entries(node_id)
         self.sdo = SdoServer(self)
         self.values: dict[tuple[int, int], object] = {}
         self.nmt_state = NmtState.BOOTUP
@@ -131,9 +143,7 @@ class DriveNode:
     def reset_application(self) -> None:
         """Power-on values: EDS defaults plus this axis' physical parameters (like a DCF)."""
         self.reset_communication(send_bootup=False)
-        for key, var in self.meta.items():
-            if key[0] >= 0x2000:
-                self.values[key] = var.default if var.default is not None else 0
+        self.values.update(self._app_defaults)
         p = self.params
         kc = p.counts_per_rad
         peak_pm = round(p.peak_torque / p.rated_torque * 1000)
@@ -166,9 +176,7 @@ class DriveNode:
 
     def reset_communication(self, send_bootup: bool = True) -> None:
         """Communication objects 0x1000-0x1FFF back to the EDS defaults; re-compile PDOs."""
-        for key, var in self.meta.items():
-            if key[0] < 0x2000:
-                self.values[key] = var.default if var.default is not None else 0
+        self.values.update(self._comm_defaults)
         self.hb_period = 0.0
         self.consumers = []
         self.rpdo_length_errors = {}
