@@ -9,7 +9,6 @@ the per-node file (`vrc drives --eds-out`).
 
 from __future__ import annotations
 
-import copy
 import functools
 import re
 import sys
@@ -417,7 +416,7 @@ def load_od(node_id: int) -> canopen.ObjectDictionary:
     base = _parsed()
     if node_id == _BASE_ID:
         return base
-    od = copy.copy(base)
+    od = _clone(base)
     od.indices, od.names = dict(base.indices), dict(base.names)
     shift = node_id - _BASE_ID
     for index, obj in base.indices.items():
@@ -429,19 +428,28 @@ def load_od(node_id: int) -> canopen.ObjectDictionary:
             continue
         if not any(v.relative for v in subs.values()):
             continue
-        rec = copy.copy(obj)
+        rec = _clone(obj)
         rec.subindices, rec.names = dict(subs), dict(obj.names)
         rec.parent = od
         for sub, v in subs.items():
-            new = _rebased(v, shift, rec) if v.relative else copy.copy(v)
+            new = _rebased(v, shift, rec) if v.relative else _clone(v)
             new.parent = rec
             rec.subindices[sub] = rec.names[v.name] = new
         od.indices[index] = od.names[obj.name] = rec
     return od
 
 
+def _clone(obj):
+    """A shallow copy of one of canopen's dictionary objects: what ``copy.copy`` gives for these
+    plain instances (a new object with the same attribute dict), without its reduce protocol
+    (a third of a fresh process's dictionary cost)."""
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    return new
+
+
 def _rebased(var, shift: int, parent):
-    new = copy.copy(var)
+    new = _clone(var)
     new.default = var.default + shift
     new.parent = parent
     return new
