@@ -3,8 +3,9 @@
 On the in-process lock-step channel a request's answer has arrived when ``send`` returns (the
 drives answer inside the delivery), so a transfer is: encode the 8 bytes, send, take the
 reply. canopen's :class:`~canopen.sdo.SdoClient` does the same through a file-like stream, a
-buffered writer, a thread-safe queue and a python-can message per frame: about five times the
-cost, paid 200 times per start-up (mode, limits, periods and the PDO mappings of six nodes).
+buffered writer, a thread-safe queue and a python-can message per frame: a request and its
+answer (the drive's side included) cost about 11 µs here against 35-40 µs there, 200 times per
+start-up (mode, limits, periods and the PDO mappings of six nodes).
 
 :class:`LockstepSdo` puts exactly the frames on the bus that canopen's client puts there
 (same bytes, same order; the frame objects differ, their contents and time stamps do not) and

@@ -3,7 +3,7 @@
 Start-up (NMT boot-up check, SDO writes of mode, limits, interpolation period, heartbeat and PDO
 mapping) goes through the ``canopen`` package's SDO client, or on the lock-step bus through
 :class:`~vrc.controller.master.lean_sdo.LockstepSdo`, which puts the same frames on the bus at a
-fifth of the cost (``MasterConfig.sdo_reference`` keeps canopen's client). The cyclic path is
+third of the cost (``MasterConfig.sdo_reference`` keeps canopen's client). The cyclic path is
 hand-made and lean: TPDOs are stored raw on reception and unpacked with precompiled structs when
 the cycle reads them, RPDOs are packed from NumPy arrays (see :mod:`vrc.controller.master.pdo`).
 
