@@ -16,14 +16,15 @@ raises canopen's exceptions in the same cases, so the master handles both paths 
   canopen's client, which also stays the reference path and the one for threaded buses);
 * upload: the initiate request; an expedited answer is decoded at once, a segmented one is
   continued segment by segment as canopen's ``ReadableStream`` does;
-* no answer (a dead node): canopen waits ``RESPONSE_TIMEOUT`` for a reply that cannot come on
-  the lock-step bus, sends the abort "timed out" and raises :class:`SdoCommunicationError`;
-  here the same abort frame goes out at once (the wait costs wall time, not bus time).
+* no answer inside ``send`` (a dead node): as canopen, wait up to the client's
+  ``RESPONSE_TIMEOUT`` (an answer from another thread's sender ends the wait), then send the
+  abort "timed out" and raise :class:`SdoCommunicationError`.
 """
 
 from __future__ import annotations
 
 import struct
+import threading
 
 from canopen.objectdictionary import DOMAIN, ODVariable
 from canopen.sdo import SdoClient
@@ -63,12 +64,14 @@ class LockstepSdo:
         self._vars: dict[tuple[int, int, int], ODVariable] = {}
         self.expect = -1
         self._reply: bytes | None = None
+        self._arrived = threading.Event()
 
     def on_reply(self, data: bytes) -> None:
         """A frame on the awaited server→client COB-ID (the first one answers, as canopen's
         queue hands out the first)."""
         if self._reply is None:
             self._reply = bytes(data)
+            self._arrived.set()
 
     def variable(self, node: int, index: int, sub: int) -> ODVariable:
         """The dictionary entry canopen's ``client[index][sub]`` addresses (for a plain
@@ -84,17 +87,28 @@ class LockstepSdo:
     def _request(self, node: int, request: bytes) -> bytes:
         """Send ``request`` to ``node`` and return its answer; an abort answer raises
         :class:`SdoAbortedError`, no answer sends the client's abort and raises
-        :class:`SdoCommunicationError` (canopen's ``request_response``, one try)."""
+        :class:`SdoCommunicationError` (canopen's ``request_response``: the client's
+        ``MAX_RETRIES`` tries, each waiting up to its ``RESPONSE_TIMEOUT`` s for an answer that
+        did not come inside ``send``, as one from another thread's sender would)."""
+        client = self._clients[node]
+        tries = client.MAX_RETRIES
         self.expect, self._reply = 0x580 + node, None
+        self._arrived.clear()
         try:
-            self._send(0x600 + node, request)
+            while True:
+                self._send(0x600 + node, request)
+                if self._reply is None and client.RESPONSE_TIMEOUT > 0:
+                    self._arrived.wait(client.RESPONSE_TIMEOUT)
+                if self._reply is not None:
+                    break
+                tries -= 1
+                if tries <= 0:
+                    self.expect = -1
+                    self._abort(node, _ABORT_TIMED_OUT)
+                    raise SdoCommunicationError("No SDO response received")
         finally:
             self.expect = -1
-        reply = self._reply
-        self._reply = None
-        if reply is None:
-            self._abort(node, _ABORT_TIMED_OUT)
-            raise SdoCommunicationError("No SDO response received")
+        reply, self._reply = self._reply, None
         if reply[0] == _RESPONSE_ABORTED:
             (code,) = struct.unpack_from("<L", reply, 4)
             raise SdoAbortedError(code)

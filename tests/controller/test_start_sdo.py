@@ -241,3 +241,54 @@ def test_lazy_pdo_compile_and_dispatch_equal_the_eager_ones(puma, law, monkeypat
         eager = _run_and_record(puma, law)
     assert lazy == eager
     assert len(lazy[0]) > 500 and lazy[5]  # frames seen, the direct exchange possible
+
+
+class _Store:
+    """The object access of a bare SDO server: a dict of raw values (U32)."""
+
+    def __init__(self):
+        self.values = {(0x6065, 0): 7}
+
+    def sdo_read(self, index, sub):
+        return self.values[(index, sub)].to_bytes(4, "little")
+
+    def sdo_write(self, index, sub, data, size_known):
+        self.values[(index, sub)] = int.from_bytes(data, "little")
+
+
+def test_an_answer_from_another_threads_sender_is_waited_for():
+    import threading
+
+    from vrc.drives import LockstepBus
+    from vrc.drives.eds import load_od
+    from vrc.drives.sdo import SdoServer
+
+    master_bus = LockstepBus(channel="lean-sdo-threaded")
+    server_bus = LockstepBus(channel="lean-sdo-threaded")  # read with recv, in its thread
+    client = SdoClient(0x605, 0x585, load_od(5))
+    client.RESPONSE_TIMEOUT = 10.0  # (the bound: the answer comes as soon as the thread runs)
+    lean = LockstepSdo(master_bus, {5: client})
+    master_bus.set_receive_callback(
+        lambda m: lean.on_reply(m.data) if m.arbitration_id == lean.expect else None)
+    store = _Store()
+    server = SdoServer(store)
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            msg = server_bus.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x605:
+                server_bus.send(can.Message(arbitration_id=0x585, data=server.handle(msg.data),
+                                            is_extended_id=False))
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        assert lean.download(5, 0x6065, 0, 1234) is True
+        assert store.values[(0x6065, 0)] == 1234
+        assert lean.upload(5, 0x6065, 0) == 1234
+    finally:
+        stop.set()
+        thread.join()
+        master_bus.shutdown()
+        server_bus.shutdown()
