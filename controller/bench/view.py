@@ -33,6 +33,7 @@ caches). Also reported: the CPU of every thread of this process by name
 animation frames per second, and the browser alone without a run (the page open for
 :data:`RENDER_S` with the arm still, then moving). The load average is logged with every run.
 ``VRC_BENCH_VIEW_REPEATS`` sets the number of repeats (default 5; ``--quick``: 1),
+``VRC_BENCH_VIEW_CYCLES`` the pack cycles per paired run (default :data:`CYCLES`),
 ``VRC_BENCH_VIEW_FPS`` the view's frame rate (default: the view's own default; a given rate is
 used by a software renderer too). Each run is logged on stderr.
 """
@@ -49,7 +50,9 @@ from pathlib import Path
 import numpy as np
 from vrc.controller.bench.report import BenchReport, BenchRow, Better
 
-CYCLES = 4  # pack cycles per run (3.3 s simulated each)
+#: pack cycles per paired run (3.3 s simulated each; ``VRC_BENCH_VIEW_CYCLES``): at 4 a run
+#: lasted 0.3 s of wall, and the same run's loop CPU varied by 30 % from run to run here
+CYCLES = 12
 MODES = ("none", "closed", "browser")
 ALT_WALL_S = 50.0  # s of wall time the alternating run aims at (about twelve updated segments)
 PACK_CYCLE_S = 3.3  # s simulated per pack cycle
@@ -194,6 +197,20 @@ def _browser_quiet(timeout_s: float = 30.0) -> float:
     return time.perf_counter() - t0
 
 
+def _env_count(name: str, default: int) -> int:
+    """The positive integer of environment variable ``name`` (``default`` when unset)."""
+    value = os.environ.get(name, "").strip()
+    try:
+        return max(1, int(value)) if value else default
+    except ValueError:
+        raise SystemExit(f"vrc bench view: {name}={value!r}: not an integer") from None
+
+
+def _cycles() -> int:
+    """Pack cycles per paired run: ``VRC_BENCH_VIEW_CYCLES`` or :data:`CYCLES`."""
+    return _env_count("VRC_BENCH_VIEW_CYCLES", CYCLES)
+
+
 def _fps() -> float | None:
     value = os.environ.get("VRC_BENCH_VIEW_FPS")
     return float(value) if value else None
@@ -204,7 +221,7 @@ def _run_once(program: Path, mode: str, browser) -> dict:
     cpu (control loop thread CPU per simulated s), feed (CPU of this process's other threads /
     control loop's, %), view (view process CPU / control loop's, %), browser [cores] and its
     split by process kind, frames published, wall [s]."""
-    unit, view = _build(program, CYCLES, mode != "none")
+    unit, view = _build(program, _cycles(), mode != "none")
     page = None
     if view is not None and browser is not None:  # without one, "closed" = never opened
         page = browser.new_page(viewport={"width": 1000, "height": 760})
@@ -397,7 +414,8 @@ def _log_run(k: int, repeats: int, mode: str, r: dict) -> None:
 
 def run(quick: bool = False) -> BenchReport:
     """Measure; ``quick`` does one repeat."""
-    repeats = 1 if quick else max(1, int(os.environ.get("VRC_BENCH_VIEW_REPEATS", "5")))
+    repeats = 1 if quick else _env_count("VRC_BENCH_VIEW_REPEATS", 5)
+    _cycles()  # a bad VRC_BENCH_VIEW_CYCLES is said before the browser starts
     program = _programs() / "pack.pdl"
     pw, browser = _browser()
     modes = MODES if browser is not None else ("none", "closed")
@@ -492,7 +510,7 @@ def run(quick: bool = False) -> BenchReport:
                  BenchRow("  control loop CPU per simulated s updated / held (median)",
                           float(np.median(alt[:, 1])), "", 1.05),
                  BenchRow("  alternating segments paired", float(len(alt)), "")]
-    notes = (f"programs/pack.pdl --cycles {CYCLES} in lock-step, built as `vrc run` builds it "
+    notes = (f"programs/pack.pdl --cycles {_cycles()} in lock-step, built as `vrc run` builds it "
              f"(with --view 0 for a view), {repeats} repeat(s), rotating order, ratios paired "
              "per repeat; the view runs in its own process and reads the state the control "
              "loop publishes in shared memory"
