@@ -1,18 +1,29 @@
 """The forked child of a warm server: become the fresh `vrc` process the client would have been,
 run the command in-process, exit as that process would.
 
-Set-up, in order (any failure ends the child before the command ran, and the client runs it
-in-process): a session of its own (``os.setsid``: no controlling terminal, so reading a terminal
-that is passed in raises no SIGTTIN; a process group the server can signal), the server's fds
-closed, the signal dispositions of a fresh Python process, the client's fds as 0/1/2 and
-``sys.stdin``/``stdout``/``stderr`` rebuilt on them as the interpreter builds them at start-up
-(encoding, errors, line buffering when a terminal, ``-u``), cwd, umask, ``os.environ`` and
-``sys.argv``. Then one byte on ``ready`` tells the server the run starts.
+A child is forked **ahead** of its request (a *spare*, :mod:`.daemon`): at its fork it does the
+part of the set-up that no request decides — a session of its own (``os.setsid``: no
+controlling terminal, so reading a terminal that is passed in raises no SIGTTIN; a process group
+the server can signal), the server's fds closed, the signal dispositions of a fresh Python
+process — and then blocks on its *channel* (a socketpair with the server) until the server sends
+it a request with the client's fds, or closes the channel (the server stopped or retired it:
+the spare exits, status 0, having run nothing). The rest of the set-up (any failure ends the
+child before the command ran, and the client runs it in-process): the client's fds as 0/1/2
+and ``sys.stdin``/``stdout``/``stderr`` rebuilt on them as the interpreter builds them at
+start-up (encoding, errors, line buffering when a terminal, ``-u``), cwd, umask,
+``os.environ`` and ``sys.argv``. Then ``S`` on the channel tells the server the run starts.
 
 The end, as the interpreter's own shutdown: ``SystemExit`` codes as Python maps them, a
 traceback and status 1 for an uncaught exception (the CLI catches every user error first),
-non-daemon threads joined, atexit handlers run, stdout and stderr flushed (120 if that fails),
-``os._exit``.
+non-daemon threads joined, atexit handlers run, stdout and stderr flushed (120 if that fails).
+Then every fd but the channel is closed — a pipeline reading the run's output sees its EOF now,
+as at a process's exit — and ``X<status>`` on the channel reports the exit status, so that the
+server answers the client at once instead of after the kernel has torn down this ~230 MB
+address space (~6 ms); then ``os._exit``. A run ended by a signal (an uncaught Ctrl-C re-raises
+SIGINT, as CPython does) or a crash reports nothing: the server learns its end when it reaps it.
+
+The channel's lines (child → server): ``S`` started, ``E<why>`` set-up failed, ``X<status>``
+exited with that status.
 """
 
 from __future__ import annotations
@@ -22,9 +33,12 @@ import contextlib
 import io
 import os
 import signal
+import socket
 import sys
 import threading
 import traceback
+
+from vrc.controller.server import protocol
 
 #: the child's status when its set-up failed (never reported: the client runs in-process)
 EXIT_SETUP_FAILED = 70
@@ -33,9 +47,32 @@ EXIT_SETUP_FAILED = 70
 _BUFFERED = not getattr(sys.__stdout__, "write_through", False)
 
 
-def become(request: dict, fds: list[int], ready: int, close: list[int]) -> None:
-    """Set the child up as the fresh process of ``request`` (see the module docstring); fds
-    ``fds`` become 0/1/2, ``close`` are the server's own. Raises on failure."""
+def main(channel: int, close: list[int]) -> None:
+    """The whole life of a forked child (never returns): prepare, wait for the request on
+    ``channel``, become its process, run it, report and exit. ``close``: the server's fds."""
+    status = EXIT_SETUP_FAILED
+    try:
+        try:
+            prepare(close)
+            got = receive(channel)
+            if got is None:  # retired unused (the server stopped or closed the channel)
+                status = 0
+                return
+            request, fds = got
+            become(request, fds)
+            _say(channel, b"S")
+        except BaseException as exc:  # why, on the channel instead of its S
+            with contextlib.suppress(BaseException):
+                _say(channel, f"E{type(exc).__name__}: {exc}".encode()[:512])
+            return
+        status = run(list(request["argv"]), channel)
+    finally:
+        os._exit(status)  # (never back into the server's loop, whatever was raised)
+
+
+def prepare(close: list[int]) -> None:
+    """The request-independent set-up, done at the fork: own session, the server's fds
+    ``close`` closed, the signal dispositions of a fresh interpreter."""
     os.setsid()
     for fd in close:
         with contextlib.suppress(OSError):
@@ -48,6 +85,35 @@ def become(request: dict, fds: list[int], ready: int, close: list[int]) -> None:
     signal.signal(signal.SIGPIPE, signal.SIG_IGN)  # as the interpreter sets them at start-up
     if hasattr(signal, "SIGXFSZ"):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+def receive(channel: int) -> tuple[dict, list[int]] | None:
+    """Block until the server sends the request frame with the client's 3 fds on ``channel``;
+    (request, fds), or None when the server closed the channel first."""
+    sock = socket.socket(fileno=channel)
+    fds: list[int] = []
+    buffer = bytearray()
+    try:
+        while True:
+            data, got, _flags, _addr = socket.recv_fds(sock, 65536, 3)
+            fds.extend(got)
+            if not data:
+                for fd in fds:
+                    os.close(fd)
+                return None
+            buffer += data
+            message = protocol.split(buffer)
+            if message is not None:
+                if len(fds) != 3:
+                    raise protocol.ProtocolError(f"{len(fds)} fds with the request")
+                return message, fds
+    finally:
+        sock.detach()  # the fd stays open: the reports go on it
+
+
+def become(request: dict, fds: list[int]) -> None:
+    """Set the prepared child up as the fresh process of ``request`` (see the module
+    docstring); fds ``fds`` become 0/1/2. Raises on failure."""
     for target, fd in enumerate(fds):
         os.dup2(fd, target, inheritable=True)
     for fd in set(fds) - {0, 1, 2}:
@@ -58,8 +124,11 @@ def become(request: dict, fds: list[int], ready: int, close: list[int]) -> None:
     os.environ.update(request["env"])
     sys.argv = list(request["sys_argv"])
     _rebuild_stdio()
-    os.write(ready, b"S")
-    os.close(ready)
+
+
+def _say(channel: int, line: bytes) -> None:
+    """One line to the server on the channel."""
+    os.write(channel, line.replace(b"\n", b" ") + b"\n")
 
 
 def _rebuild_stdio() -> None:
@@ -95,9 +164,10 @@ def _rebuild_stdio() -> None:
     sys.__stdin__, sys.__stdout__, sys.__stderr__ = streams
 
 
-def run(argv: list[str]) -> int:
+def run(argv: list[str], channel: int | None = None) -> int:
     """Run ``vrc ARGV`` in this process (the CLI's in-process path) and shut down as the
-    interpreter would; the exit status."""
+    interpreter would; the exit status, reported on ``channel`` (if given) once every other fd
+    is closed (:func:`report`)."""
     from vrc.controller import cli
 
     interrupted = False
@@ -115,7 +185,28 @@ def run(argv: list[str]) -> int:
     if interrupted:  # as CPython ends on an uncaught KeyboardInterrupt: by the signal itself
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         os.kill(os.getpid(), signal.SIGINT)
+    elif channel is not None:
+        report(channel, code)
     return code
+
+
+def report(channel: int, code: int) -> None:
+    """The exit, told before it happens: signals blocked (the status is decided: nothing may
+    raise between here and ``os._exit``), every fd but ``channel`` closed (what the readers of
+    the run's output and files see at a process's exit), then ``X<code>``."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, signal.valid_signals())
+    os.closerange(0, channel)
+    os.closerange(channel + 1, _max_fd())
+    with contextlib.suppress(OSError):
+        _say(channel, b"X%d" % code)
+
+
+def _max_fd() -> int:
+    """One past the highest fd this process may have open."""
+    try:
+        return os.sysconf("SC_OPEN_MAX")
+    except (OSError, ValueError):  # pragma: no cover - every Linux has it
+        return 1 << 20
 
 
 def _status(code) -> int:

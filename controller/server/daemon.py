@@ -1,13 +1,23 @@
-"""The warm server's loop: accept on a Unix socket, fork a child per run, reap, report.
+"""The warm server's loop: accept on a Unix socket, hand each run to a forked child, report.
 
-One thread, one ``selectors`` loop: the listening socket, every client connection, the pipe on
-which each child says it has taken over (:mod:`.child`), and the wake-up fd of SIGCHLD. It
-never waits for a child: a run is a process of its own, so several clients run at once.
+One thread, one ``selectors`` loop: the listening socket, every client connection, the channel
+of each child (a socketpair, :mod:`.child`), and the wake-up fd of SIGCHLD. It never waits for a
+child: a run is a process of its own, so several clients run at once.
 
-A connection: the client's ``run`` frame with its fds → fork → the child's ready byte →
-``started`` → (``signal`` frames, passed on to the child's process group) → the child is reaped
-→ ``exit`` with its code or signal. A client that goes away first (its connection closes) has
-its run ended: SIGTERM, SIGKILL after :data:`KILL_GRACE_S`. Peers of another uid are refused
+**A spare child.** The fork (~5-10 ms for a process of this size, plus the child's set-up) is
+kept off the clients' path: the server keeps one child forked ahead, prepared and waiting on its
+channel (a *spare*); a request goes to it, and a new spare is forked once the loop has nothing
+else to do (no event waiting, no child between its request and its start). With no spare at
+hand (two requests at once) a child is forked for the request itself. A spare is forked only
+while the server has a single thread; it is retired (SIGKILL) when the server stops and when
+the kernels it would have inherited changed (:attr:`Server.refresh`), and it exits by itself
+when its channel closes (the server gone, however).
+
+A connection: the client's ``run`` frame with its fds → to a spare (request and fds on its
+channel) → its ``S`` → ``started`` → (``signal`` frames, passed on to the child's process
+group) → its ``X<status>`` once its fds are closed, or its reaping (a signal death, a crash) →
+``exit`` with its code or signal. A client that goes away first (its connection closes) has its
+run ended: SIGTERM, SIGKILL after :data:`KILL_GRACE_S`. Peers of another uid are refused
 (SO_PEERCRED; the folder is 0700 as well).
 
 The server exits after ``VRC_SERVER_IDLE_S`` (default 900 s) without a run, when its socket file
@@ -39,6 +49,8 @@ IDLE_DEFAULT_S = 900.0
 KILL_GRACE_S = 2.0
 #: s between the checks of the socket file and of the stamp
 CHECK_EVERY_S = 2.0
+#: s without a new spare after one died unused (no fork loop when spares cannot live)
+SPARE_BACKOFF_S = 2.0
 _CRED = struct.Struct("3i")
 
 
@@ -55,8 +67,10 @@ class _Conn:
         self.buffer = bytearray()
         self.fds: list[int] = []
         self.pid: int | None = None
-        self.ready: int | None = None  # read end of the child's ready pipe
+        self.channel: socket.socket | None = None  # to the child, until its EOF
+        self.lines = bytearray()  # what the child said, not yet a whole line
         self.started = False
+        self.reported = False  # its exit came on the channel (it is reaped later)
         self.closed = False
         self.argv: list[str] = []
 
@@ -68,14 +82,19 @@ class Server:
                  warm_info: dict | None = None):
         self.path = path
         self.env = env  # as the server started (the stamp's environment part)
-        #: called at the periodic checks until it returns True (None: nothing to refresh)
-        self.refresh: Callable[[Callable[[str], None]], bool] | None = None
+        #: called at the periodic checks until it returns (True, _) (None: nothing to
+        #: refresh); (all loaded, something new loaded)
+        self.refresh: Callable[[Callable[[str], None]], tuple[bool, bool]] | None = None
         self.key = key
         self.idle_s = idle_s
         self.info = warm_info or {}
         self.sel = selectors.DefaultSelector()
         self.conns: dict[int, _Conn] = {}  # by socket fd
         self.children: dict[int, _Conn] = {}  # by pid
+        self.spare: tuple[int, socket.socket] | None = None  # (pid, channel) of the spare
+        self.retired: set[int] = set()  # spares killed, not reaped yet
+        self.spare_at = 0.0  # monotonic s before which no spare is forked
+        self.spares_forked = 0
         self.kill_at: dict[int, float] = {}  # pid -> monotonic s of its SIGKILL
         self.stopping = False
         self.served = 0
@@ -142,21 +161,26 @@ class Server:
             if now >= next_check:
                 next_check = now + CHECK_EVERY_S
                 self._check()
-            timeout = max(0.0, min([next_check - now, *(t - now for t in
-                                                          self.kill_at.values())]))
-            for key, _events in self.sel.select(timeout):
+            wants_spare = self._wants_spare(now)
+            timeout = 0.0 if wants_spare else max(0.0, min(
+                [next_check - now, *(t - now for t in self.kill_at.values())]))
+            events = self.sel.select(timeout)
+            for key, _events in events:
                 if key.data == "accept":
                     self._accept()
                 elif key.data == "wake":
                     with contextlib.suppress(OSError):
                         os.read(self.wake_r, 4096)
-                elif isinstance(key.data, tuple) and key.data[0] == "ready":
-                    self._on_ready(key.data[1])
+                elif isinstance(key.data, tuple) and key.data[0] == "child":
+                    self._on_child(key.data[1])
                 else:
                     self._on_readable(key.data)
             self._reap()
             self._kill_overdue()
+            if wants_spare and not events:  # nothing else to do: the next run's child
+                self._fork_spare()
         self._stop_listening()
+        self._retire_spare(wait=True)
         return 0
 
     def _check(self) -> None:
@@ -178,11 +202,16 @@ class Server:
             self.stopping = True
             return
         # kernels a background compiler has cached since the warm-up: loaded now, so that the
-        # children do not each load them
-        if self.refresh is not None and not self.conns and self.refresh(log):
-            self.refresh = None
+        # children do not each load them (a spare forked before does not have them: retired)
+        if self.refresh is not None and not self.conns:
+            done, changed = self.refresh(log)
+            if done:
+                self.refresh = None
+            if changed:
+                self._retire_spare()
 
     def _stop_listening(self) -> None:
+        self._retire_spare()
         if self.listener is None:
             return
         self.sel.unregister(self.listener)
@@ -261,7 +290,8 @@ class Server:
         return {"op": Op.STATUS, "pid": os.getpid(), "stamp": self.key,
                 "started": self.started_at, "served": self.served,
                 "running": len(self.children), "pids": sorted(self.children),
-                "idle_s": self.idle_s,
+                "spare": self.spare[0] if self.spare else None,
+                "spares_forked": self.spares_forked, "idle_s": self.idle_s,
                 "stopping": self.stopping, **self.info}
 
     def _reply(self, conn: _Conn, message: dict) -> None:
@@ -279,53 +309,136 @@ class Server:
             self._reply(conn, {"op": Op.REFUSED, "why": "protocol, fds or stopping"})
             self._close(conn)
             return
-        if threading.active_count() != 1:  # forking with threads would copy their locks
-            self._reply(conn, {"op": Op.REFUSED, "why": "threads in the server"})
+        for _attempt in range(2):  # a spare that died meanwhile: once more, on a new child
+            kid = self._take_spare() or self._fork()
+            if kid is None:  # forking with threads would copy their locks
+                self._reply(conn, {"op": Op.REFUSED, "why": "threads in the server"})
+                self._close(conn)
+                return
+            pid, channel = kid
+            try:
+                channel.settimeout(5.0)
+                protocol.send(channel, request, conn.fds)
+                channel.setblocking(False)
+                break
+            except OSError as exc:
+                log(f"child {pid}: cannot hand the run over ({exc})")
+                self._kill_child(pid, channel)
+        else:
+            self._reply(conn, {"op": Op.REFUSED, "why": "no child took the run"})
             self._close(conn)
             return
-        ready_r, ready_w = os.pipe2(os.O_CLOEXEC)
-        own = [self.listener.fileno(), self.wake_r, self.wake_w, ready_r, self.sel.fileno(),
-               *self.conns, *(c.ready for c in self.conns.values() if c.ready is not None),
-               *(fd for c in self.conns.values() if c is not conn for fd in c.fds)]
-        sys.stderr.flush()
-        pid = os.fork()
-        if pid == 0:  # the child: never returns
-            status = child.EXIT_SETUP_FAILED
-            try:
-                child.become(request, conn.fds, ready_w, own)
-            except BaseException as exc:  # why, on the ready pipe instead of its byte
-                with contextlib.suppress(BaseException):
-                    os.write(ready_w, f"E{type(exc).__name__}: {exc}".encode()[:512])
-                os._exit(status)
-            os._exit(child.run(list(request["argv"])))
-        os.close(ready_w)
         for fd in conn.fds:
             os.close(fd)
         conn.fds = []
         conn.pid = pid
-        conn.ready = ready_r
+        conn.channel = channel
         conn.argv = list(request.get("argv", []))
         self.children[pid] = conn
         self.served += 1
-        self.sel.register(ready_r, selectors.EVENT_READ, ("ready", conn))
+        self.sel.register(channel, selectors.EVENT_READ, ("child", conn))
         log(f"run {pid}: vrc {' '.join(conn.argv[:2])}")
 
-    def _on_ready(self, conn: _Conn) -> None:
-        """The child's ready pipe: one byte = the run starts; EOF first = its set-up failed."""
-        try:
-            data = os.read(conn.ready, 4096)
-        except OSError:
-            data = b""
-        if data.startswith(b"E"):  # the set-up's error
-            log(f"run {conn.pid}: {data[1:].decode(errors='replace')}")
-            data = b""
-        self.sel.unregister(conn.ready)
-        os.close(conn.ready)
-        conn.ready = None
-        if data and not conn.closed:
-            conn.started = True
-            self._reply(conn, {"op": Op.STARTED, "pid": conn.pid})
-        elif not data:
+    # ---- spares -------------------------------------------------------------------------
+    def _fork(self) -> tuple[int, socket.socket] | None:
+        """A new child, prepared and waiting for a request on its channel: (pid, the server's
+        end of the channel); None when the server has other threads."""
+        if threading.active_count() != 1:
+            return None
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        own = [self.wake_r, self.wake_w, self.sel.fileno(), ours.fileno(), *self.conns,
+               *(c.channel.fileno() for c in self.conns.values() if c.channel is not None),
+               *(c.channel.fileno() for c in self.children.values() if c.channel is not None),
+               *(fd for c in self.conns.values() for fd in c.fds)]
+        if self.listener is not None:
+            own.append(self.listener.fileno())
+        if self.spare is not None:
+            own.append(self.spare[1].fileno())
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            child.main(theirs.fileno(), own)
+        theirs.close()
+        return pid, ours
+
+    def _wants_spare(self, now: float) -> bool:
+        """Should the loop fork a spare when it has nothing else to do?"""
+        return (self.spare is None and self.listener is not None and not self.stopping
+                and now >= self.spare_at
+                and not any(c.channel is not None and not c.started
+                            for c in self.children.values()))
+
+    def _fork_spare(self) -> None:
+        self.spare = self._fork()
+        if self.spare is not None:
+            self.spares_forked += 1
+        else:
+            self.spare_at = time.monotonic() + SPARE_BACKOFF_S
+
+    def _take_spare(self) -> tuple[int, socket.socket] | None:
+        spare, self.spare = self.spare, None
+        return spare
+
+    def _retire_spare(self, wait: bool = False) -> None:
+        """End the spare (it has run nothing); ``wait``: reap every retired one now."""
+        spare, self.spare = self.spare, None
+        if spare is not None:
+            self._kill_child(*spare)
+        if wait:
+            for pid in list(self.retired):
+                with contextlib.suppress(ChildProcessError):
+                    os.waitpid(pid, 0)
+                self.retired.discard(pid)
+
+    def _kill_child(self, pid: int, channel: socket.socket) -> None:
+        """SIGKILL a child that has no run (a spare), to be reaped."""
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+        channel.close()
+        self.retired.add(pid)
+
+    # ---- a child's channel --------------------------------------------------------------
+    def _on_child(self, conn: _Conn) -> None:
+        """What a child said: ``S`` the run starts, ``E<why>`` its set-up failed, ``X<status>``
+        it exits with that status (its fds closed); EOF: it ended (before ``S``: its set-up
+        failed)."""
+        while conn.channel is not None:
+            try:
+                data = conn.channel.recv(4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                data = b""
+            if not data:
+                self._end_channel(conn)
+                return
+            conn.lines += data
+            while b"\n" in conn.lines:
+                line, _, rest = bytes(conn.lines).partition(b"\n")
+                conn.lines = bytearray(rest)
+                self._on_line(conn, line)
+
+    def _on_line(self, conn: _Conn, line: bytes) -> None:
+        if line == b"S":
+            if not conn.closed:
+                conn.started = True
+                self._reply(conn, {"op": Op.STARTED, "pid": conn.pid})
+        elif line.startswith(b"E"):
+            log(f"run {conn.pid}: {line[1:].decode(errors='replace')}")
+        elif line.startswith(b"X") and conn.started and not conn.reported:
+            conn.reported = True
+            code = int(line[1:])
+            if not conn.closed:
+                self._reply(conn, {"op": Op.EXIT, "code": code})
+                log(f"run {conn.pid}: exit {code}")
+            self._close(conn)
+
+    def _end_channel(self, conn: _Conn) -> None:
+        """The child's end of the channel closed (it exited, or is about to)."""
+        self.sel.unregister(conn.channel)
+        conn.channel.close()
+        conn.channel = None
+        if not conn.started and not conn.closed:
             log(f"run {conn.pid}: set-up failed; the client runs it in-process")
             self._reply(conn, {"op": Op.REFUSED, "why": "set-up failed"})
 
@@ -363,20 +476,29 @@ class Server:
 
     # ---- children -----------------------------------------------------------------------
     def _reap(self) -> None:
-        while self.children:
+        while self.children or self.spare or self.retired:
             try:
                 pid, status = os.waitpid(-1, os.WNOHANG)
             except ChildProcessError:
                 return
             if pid == 0:
                 return
+            self.retired.discard(pid)
+            if self.spare is not None and pid == self.spare[0]:
+                log(f"spare {pid} died unused ({status:#x})")
+                self.spare[1].close()
+                self.spare = None
+                self.spare_at = time.monotonic() + SPARE_BACKOFF_S
+                continue
             conn = self.children.pop(pid, None)
             self.kill_at.pop(pid, None)
             self.last_active = time.monotonic()
             if conn is None:
                 continue
-            if conn.ready is not None:
-                self._on_ready(conn)  # its ready byte, if it wrote one before it ended
+            if conn.channel is not None:
+                self._on_child(conn)  # what it said before it ended (then its EOF)
+            if conn.channel is not None:  # (a process it forked holds the channel open)
+                self._end_channel(conn)
             if conn.started and not conn.closed:
                 if os.WIFSIGNALED(status):
                     reply = {"op": Op.EXIT, "signal": os.WTERMSIG(status)}

@@ -94,11 +94,22 @@ def load_cached_kernels(log: Callable[[str], None]) -> dict[str, bool]:
     return loaded
 
 
-def refresh_kernels(log: Callable[[str], None]) -> bool:
-    """Load what has been cached since (:func:`load_cached_kernels`); True once every law's
-    kernels are loaded (or numba is absent)."""
+def refresh_kernels(log: Callable[[str], None]) -> tuple[bool, bool]:
+    """Load what has been cached since (:func:`load_cached_kernels`); (every law's kernels
+    are loaded — or numba is absent —, some were loaded by this call)."""
+    before = _loaded_count()
     loaded = load_cached_kernels(log)
-    return all(loaded.values())
+    return all(loaded.values()), _loaded_count() != before
+
+
+def _loaded_count() -> int:
+    """How many entry kernels (over all laws) have machine code in this process."""
+    from vrc.controller import kernel_tier
+    from vrc.drives import kernel
+
+    if not kernel.AVAILABLE:
+        return 0
+    return sum(bool(d.overloads) for law in laws() for d in kernel_tier.entry_kernels(law))
 
 
 def _load(dispatcher, log: Callable[[str], None]) -> bool:
