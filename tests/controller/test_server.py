@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -335,3 +336,156 @@ def test_frames_carry_what_the_os_gives():
     assert protocol.split(buffer) is None and not buffer
     with pytest.raises(protocol.ProtocolError):
         protocol.split(bytearray(b"\x00\x00\x00\x02zz"))
+
+
+# ---- the spare child and the exit reported before the child's teardown ------------------------
+
+def _spare(env: dict) -> int:
+    """The pid of the spare of this environment's server, once it has one."""
+    _wait(lambda: (_mine(env) or {}).get("spare") is not None, "a spare child")
+    return _mine(env)["spare"]
+
+
+def _alive(pid: int) -> bool:
+    """Is ``pid`` a process (a zombie counts: it is not reaped yet)?"""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _own_server(run_dir: Path) -> dict:
+    env = _env(run_dir)
+    start = subprocess.run([VRC, "server", "start"], env=env, capture_output=True, text=True,
+                           timeout=TIMEOUT, check=False)
+    assert start.returncode == 0, start.stderr
+    return env
+
+
+def test_a_run_goes_to_the_spare_forked_before_it_and_a_new_spare_follows(served, tmp_path):
+    env, _work, _ = served
+    (tmp_path / "forever.pdl").write_text(FOREVER)
+    spare = _spare(env)
+    forked = _mine(env)["spares_forked"]
+    client = subprocess.Popen([VRC, "run", "forever.pdl", "--until", "100000", "--trace",
+                               "t.csv"], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE)
+    try:
+        _wait(lambda: bool(_mine(env)["pids"]), "the run to start")
+        assert _mine(env)["pids"] == [spare]  # the process forked before the request ran it
+        new = _spare(env)  # ... and the server forked the next one meanwhile
+        assert new != spare and _mine(env)["spares_forked"] == forked + 1
+        _wait(lambda: (tmp_path / "t.csv").exists() and (tmp_path / "t.csv").stat().st_size,
+              "the run loop")
+        client.send_signal(signal.SIGINT)
+        out, _err = client.communicate(timeout=TIMEOUT)
+    finally:
+        client.kill()
+    assert client.returncode == 0 and b"INTERRUPTED" in out
+    _wait(lambda: not _alive(spare), "the run's process to be reaped")
+    assert _mine(env)["spare"] == new  # a spare waits; it is not a run
+    assert new not in _mine(env)["pids"]
+
+
+def _drain(fd: int) -> tuple[bytes, bool]:
+    """What the pipe ``fd`` holds now, and whether it is at EOF (no writer left)."""
+    os.set_blocking(fd, False)
+    chunks = []
+    while True:
+        try:
+            chunk = os.read(fd, 65536)
+        except BlockingIOError:  # a writer still holds the pipe open
+            return b"".join(chunks), False
+        if not chunk:
+            return b"".join(chunks), True
+        chunks.append(chunk)
+
+
+def _handed_over(argv: list[str], env: dict, cwd: Path) -> tuple[dict, bytes, bytes, bool]:
+    """Be the client: hand ``vrc ARGV`` to the server with pipes as stdout and stderr whose
+    write ends only the run holds; (the exit frame, stdout, stderr, both pipes at EOF the
+    moment the exit frame came)."""
+    from vrc.controller.server import protocol, stamp
+
+    out_r, out_w = os.pipe()
+    err_r, err_w = os.pipe()
+    null = os.open(os.devnull, os.O_RDONLY)
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.settimeout(TIMEOUT)
+        sock.connect(_mine(env)["socket"])
+        request = {"op": "run", "protocol": stamp.PROTOCOL, "argv": argv,
+                   "sys_argv": [VRC, *argv], "cwd": str(cwd), "env": env, "umask": 0o022}
+        protocol.send(sock, request, [null, out_w, err_w])
+        for fd in (null, out_w, err_w):
+            os.close(fd)
+        reader = protocol.Reader(sock)
+        assert reader.next()["op"] == "started"
+        exit_frame = reader.next()
+        (out, out_eof), (err, err_eof) = _drain(out_r), _drain(err_r)  # at once
+        return exit_frame, out, err, out_eof and err_eof
+    finally:
+        sock.close()
+        for fd in (null, out_r, out_w, err_r, err_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
+@pytest.mark.parametrize("case", ["check-ok", "check-error", "bad-argument", "run-fault-trace"])
+def test_when_the_exit_is_reported_the_run_has_closed_its_output(served, tmp_path, case):
+    """The child reports its exit before its teardown but after closing its fds: when the
+    client learns the exit (and ends), a `vrc ... | cat` pipeline is at EOF with everything
+    the run wrote."""
+    env, _work, _ = served
+    argv, code = CASES[case]
+    for name, text in (("six.pdl", SIX), ("bad.pdl", BAD), ("mv.pdl", MOVE)):
+        (tmp_path / name).write_text(text)
+    (tmp_path / "out").mkdir()
+    cold = _vrc(*argv, env={**env, "VRC_SERVER": "off"}, cwd=tmp_path)
+    exit_frame, out, err, eof = _handed_over(argv, env, tmp_path)
+    assert cold.returncode == code
+    assert exit_frame == {"op": "exit", "code": code}
+    assert _mask(out) == _mask(cold.stdout) and _mask(err) == _mask(cold.stderr)
+    assert eof, "a pipe of the run was still open when its exit was reported"
+
+
+def test_a_run_killed_by_a_signal_ends_the_client_by_it(served, tmp_path):
+    """SIGTERM (forwarded) kills the run as it kills a fresh process: the status comes from
+    reaping it, and the client ends by the same signal."""
+    env, _work, _ = served
+    (tmp_path / "forever.pdl").write_text(FOREVER)
+    codes = []
+    for mode in ("off", "auto"):
+        client = subprocess.Popen([VRC, "run", "forever.pdl", "--until", "100000", "--trace",
+                                   f"{mode}.csv"], env={**env, "VRC_SERVER": mode},
+                                  cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+        try:
+            trace = tmp_path / f"{mode}.csv"
+            _wait(lambda t=trace: t.exists() and t.stat().st_size > 0, "the run to start")
+            client.send_signal(signal.SIGTERM)
+            codes.append(client.wait(timeout=TIMEOUT))
+        finally:
+            client.kill()
+    assert codes == [-signal.SIGTERM, -signal.SIGTERM]
+
+
+def test_the_spare_ends_with_its_server_stopped_or_killed(short_dir):
+    env = _own_server(short_dir)
+    try:
+        first = _mine(env)
+        spare = _spare(env)
+        stop = subprocess.run([VRC, "server", "stop"], env=env, capture_output=True,
+                              timeout=TIMEOUT, check=False)
+        assert stop.returncode == 0
+        _wait(lambda: not _alive(first["pid"]), "the server to exit")
+        assert not _alive(spare)  # reaped by the server before it exited
+        # a server that cannot retire it (SIGKILL): the spare sees its channel close
+        env = _own_server(short_dir)
+        server, spare = _mine(env)["pid"], _spare(env)
+        os.kill(server, signal.SIGKILL)
+        _wait(lambda: not _alive(spare), "the spare to exit after its server")
+    finally:
+        subprocess.run([VRC, "server", "stop", "--timeout", "20"], env=env,
+                       capture_output=True, timeout=TIMEOUT, check=False)
