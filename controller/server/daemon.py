@@ -4,14 +4,14 @@ One thread, one ``selectors`` loop: the listening socket, every client connectio
 of each child (a socketpair, :mod:`.child`), and the wake-up fd of SIGCHLD. It never waits for a
 child: a run is a process of its own, so several clients run at once.
 
-**A spare child.** The fork (~5-10 ms for a process of this size, plus the child's set-up) is
+**A spare child.** The fork (~10 ms for a process of this size, plus the child's set-up) is
 kept off the clients' path: the server keeps one child forked ahead, prepared and waiting on its
 channel (a *spare*); a request goes to it, and a new spare is forked once the loop has nothing
-else to do (no event waiting, no child between its request and its start). With no spare at
-hand (two requests at once) a child is forked for the request itself. A spare is forked only
-while the server has a single thread; it is retired (SIGKILL) when the server stops and when
-the kernels it would have inherited changed (:attr:`Server.refresh`), and it exits by itself
-when its channel closes (the server gone, however).
+else to do (no event waiting, no run in progress: every exit reported). A request that finds no
+spare (another run is in progress) gets a child forked for itself. A spare is forked only while
+the server has a single thread; it is retired (SIGKILL) when the server stops and when the
+kernels it would have inherited changed (:attr:`Server.refresh`), and it exits by itself when
+its channel closes (the server gone, however).
 
 A connection: the client's ``run`` frame with its fds → to a spare (request and fds on its
 channel) → its ``S`` → ``started`` → (``signal`` frames, passed on to the child's process
@@ -362,11 +362,13 @@ class Server:
         return pid, ours
 
     def _wants_spare(self, now: float) -> bool:
-        """Should the loop fork a spare when it has nothing else to do?"""
+        """Should the loop fork a spare when it has nothing else to do? Not while a run is in
+        progress: on a busy 2-core host the fork's CPU would come out of the run's wall time;
+        after it (its exit reported), the fork overlaps the client's exit and the next one's
+        start instead."""
         return (self.spare is None and self.listener is not None and not self.stopping
                 and now >= self.spare_at
-                and not any(c.channel is not None and not c.started
-                            for c in self.children.values()))
+                and all(c.reported for c in self.children.values()))
 
     def _fork_spare(self) -> None:
         self.spare = self._fork()

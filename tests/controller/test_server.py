@@ -398,6 +398,7 @@ def _own_server(run_dir: Path) -> dict:
 def test_a_run_goes_to_the_spare_forked_before_it_and_a_new_spare_follows(served, tmp_path):
     env, _work, _ = served
     (tmp_path / "forever.pdl").write_text(FOREVER)
+    (tmp_path / "six.pdl").write_text(SIX)
     spare = _spare(env)
     forked = _mine(env)["spares_forked"]
     client = subprocess.Popen([VRC, "run", "forever.pdl", "--until", "100000", "--trace",
@@ -406,8 +407,12 @@ def test_a_run_goes_to_the_spare_forked_before_it_and_a_new_spare_follows(served
     try:
         _wait(lambda: bool(_mine(env)["pids"]), "the run to start")
         assert _mine(env)["pids"] == [spare]  # the process forked before the request ran it
-        new = _spare(env)  # ... and the server forked the next one meanwhile
-        assert new != spare and _mine(env)["spares_forked"] == forked + 1
+        # no new spare while a run is in progress (its CPU would be the run's); a request
+        # meanwhile gets a child forked for it
+        before = _served(env)
+        assert _vrc("check", "six.pdl", env=env, cwd=tmp_path).returncode == 0
+        assert _served(env) == before + 1
+        assert _mine(env)["spare"] is None and _mine(env)["spares_forked"] == forked
         _wait(lambda: (tmp_path / "t.csv").exists() and (tmp_path / "t.csv").stat().st_size,
               "the run loop")
         client.send_signal(signal.SIGINT)
@@ -415,9 +420,10 @@ def test_a_run_goes_to_the_spare_forked_before_it_and_a_new_spare_follows(served
     finally:
         client.kill()
     assert client.returncode == 0 and b"INTERRUPTED" in out
+    new = _spare(env)  # the runs over: the next one's spare
+    assert new != spare and _mine(env)["spares_forked"] == forked + 1
     _wait(lambda: not _alive(spare), "the run's process to be reaped")
-    assert _mine(env)["spare"] == new  # a spare waits; it is not a run
-    assert new not in _mine(env)["pids"]
+    assert new not in _mine(env)["pids"]  # a spare waits; it is not a run
 
 
 def _drain(fd: int) -> tuple[bytes, bool]:
