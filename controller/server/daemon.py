@@ -7,7 +7,7 @@ child: a run is a process of its own, so several clients run at once.
 **A spare child.** The fork (~10 ms for a process of this size, plus the child's set-up) is
 kept off the clients' path: the server keeps one child forked ahead, prepared and waiting on its
 channel (a *spare*); a request goes to it, and a new spare is forked once the loop has nothing
-else to do (no event waiting, no run in progress: every exit reported). A request that finds no
+else to do (no event waiting, no child alive: the last one reaped). A request that finds no
 spare (another run is in progress) gets a child forked for itself. A spare is forked only while
 the server has a single thread; it is retired (SIGKILL) when the server stops and when the
 kernels it would have inherited changed (:attr:`Server.refresh`), and it exits by itself when
@@ -362,13 +362,13 @@ class Server:
         return pid, ours
 
     def _wants_spare(self, now: float) -> bool:
-        """Should the loop fork a spare when it has nothing else to do? Not while a run is in
-        progress: on a busy 2-core host the fork's CPU would come out of the run's wall time;
-        after it (its exit reported), the fork overlaps the client's exit and the next one's
-        start instead."""
+        """Should the loop fork a spare when it has nothing else to do? Not while a child
+        lives: on a busy 2-core host the fork's CPU (~10 ms) would come out of the run's wall
+        time, or out of the client's exit while the child's teardown competes with it; once
+        the child is reaped, the fork overlaps the next client's start instead."""
         return (self.spare is None and self.listener is not None and not self.stopping
                 and now >= self.spare_at
-                and all(c.reported for c in self.children.values()))
+                and not self.children)
 
     def _fork_spare(self) -> None:
         self.spare = self._fork()
