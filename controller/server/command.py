@@ -1,7 +1,8 @@
 """`vrc server status|start|stop`: see, start and stop the warm servers of this user.
 
 * ``status``: every server in the folder — pid, whether its stamp is this installation's and
-  environment's (only such a one serves this shell), runs served, runs in progress;
+  environment's (only such a one serves this shell), runs served, runs in progress, the pid of
+  its spare child (forked ahead for the next run);
 * ``start``: start the server of this installation and environment and wait until it listens
   (what ``VRC_SERVER=auto`` does after a cold run, without the run);
 * ``stop``: stop them all (``--this``: only the one this shell would use); a server finishes
@@ -120,5 +121,6 @@ def execute(args: argparse.Namespace) -> int:
         age = time.time() - s.get("started", time.time())
         print(f"pid {s['pid']}: {'this installation' if s['this'] else 'other stamp'}, "
               f"up {age:.0f} s, {s.get('served', 0)} run(s) served, {s.get('running', 0)} "
-              f"running, warm-up {s.get('warm_s', '?')} s, socket {s['socket']}")
+              f"running, spare child {s.get('spare') or 'none'}, warm-up "
+              f"{s.get('warm_s', '?')} s, socket {s['socket']}")
     return 0
