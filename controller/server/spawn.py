@@ -47,6 +47,7 @@ def start(folder: str, key: str) -> int | None:
         (os.POSIX_SPAWN_OPEN, 0, os.devnull, os.O_RDONLY, 0),
         (os.POSIX_SPAWN_OPEN, 1, log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600),
         (os.POSIX_SPAWN_DUP2, 1, 2),
+        *((os.POSIX_SPAWN_CLOSE, fd) for fd in _inherited_fds()),
     ]
     try:  # posix_spawn: vfork-like, cheap even from a process with numba's memory mapped
         pid = os.posix_spawn(sys.executable, argv, dict(os.environ), file_actions=actions,
@@ -57,6 +58,24 @@ def start(folder: str, key: str) -> int | None:
     with open(marker, "w") as f:  # (`vrc server stop` ends a server still warming up)
         f.write(f"{pid}\n")
     return pid
+
+
+def _inherited_fds() -> list[int]:
+    """This process's inheritable fds above 2 (a make jobserver's pipe, a shell's redirection):
+    not the server's — it lives on, and would hold such a pipe open long after this process,
+    and hand it to every run."""
+    try:
+        fds = [int(name) for name in os.listdir("/proc/self/fd")]
+    except OSError:
+        return []
+    out = []
+    for fd in fds:
+        try:
+            if fd > 2 and os.get_inheritable(fd):
+                out.append(fd)
+        except OSError:  # (the listing's own fd, closed by now)
+            continue
+    return out
 
 
 def _server_pid(marker: str) -> int | None:

@@ -527,3 +527,25 @@ def test_the_spare_ends_with_its_server_stopped_or_killed(short_dir):
     finally:
         subprocess.run([VRC, "server", "stop", "--timeout", "20"], env=env,
                        capture_output=True, timeout=TIMEOUT, check=False)
+
+
+def test_a_server_does_not_keep_the_fds_its_starter_had(short_dir):
+    """A pipe inherited by the process that starts the server (a make jobserver's, a shell's
+    `3>`) is not the server's: once that process exited, the pipe is at EOF although the server
+    (and its spare) live on."""
+    env = _env(short_dir)
+    r, w = os.pipe()
+    try:
+        start = subprocess.run([VRC, "server", "start"], env=env, capture_output=True,
+                               pass_fds=(w,), timeout=TIMEOUT, check=False)
+        os.close(w)
+        assert start.returncode == 0, start.stderr
+        assert _spare(env)
+        os.set_blocking(r, False)
+        assert os.read(r, 1) == b""  # EOF: no process holds the write end (else: raises)
+    finally:
+        os.close(r)
+        with contextlib.suppress(OSError):
+            os.close(w)
+        subprocess.run([VRC, "server", "stop", "--timeout", "20"], env=env,
+                       capture_output=True, timeout=TIMEOUT, check=False)
