@@ -427,7 +427,7 @@ class Server:
                 self._reply(conn, {"op": Op.STARTED, "pid": conn.pid})
         elif line.startswith(b"E"):
             log(f"run {conn.pid}: {line[1:].decode(errors='replace')}")
-        elif line.startswith(b"X") and conn.started and not conn.reported:
+        elif line[:1] == b"X" and line[1:].isdigit() and conn.started and not conn.reported:
             conn.reported = True
             code = int(line[1:])
             if not conn.closed:
