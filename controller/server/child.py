@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import gc
 import io
 import os
 import signal
@@ -74,6 +75,9 @@ def prepare(close: list[int]) -> None:
     """The request-independent set-up, done at the fork: own session, the server's fds
     ``close`` closed, the signal dispositions of a fresh interpreter."""
     os.setsid()
+    # what the server allocated since its own gc.freeze: the run's collections need not scan it
+    # (nor write its pages, copies on write)
+    gc.freeze()
     for fd in close:
         with contextlib.suppress(OSError):
             os.close(fd)
