@@ -324,6 +324,36 @@ def test_a_server_whose_stamp_no_longer_matches_retires(tmp_path):
         signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
+def test_a_server_whose_stamp_changed_takes_its_spare_with_it(tmp_path, monkeypatch):
+    """The periodic check that retires a server (its files changed) ends its spare too, reaped
+    before the server returns. (The spare is a fork of this test process, waiting on its
+    channel; the server's rule of forking with one thread only is lifted for it.)"""
+    from vrc.controller.server import daemon, stamp
+
+    server = daemon.Server(str(tmp_path / "s.sock"), stamp.compute(), 60.0, dict(os.environ))
+    assert server.listen()
+    try:
+        monkeypatch.setattr(daemon.threading, "active_count", lambda: 1)
+        server._fork_spare()
+        spare = server.status()["spare"]
+        assert spare is not None and _alive(spare)
+        server._check()
+        assert not server.stopping and server.status()["spare"] == spare  # still its stamp
+        server.key = "0" * 24  # as after an edit: the files' stamp is no longer the server's
+        server._check()
+        assert server.stopping
+        assert server.serve() == 0
+        assert not _alive(spare)  # killed and reaped (a zombie would still answer kill 0)
+        assert server.status()["spare"] is None
+    finally:
+        if server.spare is not None:
+            os.kill(server.spare[0], signal.SIGKILL)
+            os.waitpid(server.spare[0], 0)
+        signal.set_wakeup_fd(-1)
+        for signum in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, signal.SIG_DFL)
+
+
 def test_a_server_whose_socket_file_is_removed_exits(tmp_path):
     """``rm`` of the socket is a way to stop a server: its periodic check sees it gone."""
     from vrc.controller.server import daemon, stamp
