@@ -162,8 +162,10 @@ class Server:
                 next_check = now + CHECK_EVERY_S
                 self._check()
             wants_spare = self._wants_spare(now)
-            timeout = 0.0 if wants_spare else max(0.0, min(
-                [next_check - now, *(t - now for t in self.kill_at.values())]))
+            wake_at = [next_check, *self.kill_at.values()]
+            if self.spare is None and now < self.spare_at:
+                wake_at.append(self.spare_at)  # (the spare's back-off ends)
+            timeout = 0.0 if wants_spare else max(0.0, min(wake_at) - now)
             events = self.sel.select(timeout)
             for key, _events in events:
                 if key.data == "accept":
