@@ -38,6 +38,7 @@ import socket
 import sys
 import threading
 import traceback
+from collections.abc import Callable
 
 from vrc.controller.server import protocol
 
@@ -48,13 +49,17 @@ EXIT_SETUP_FAILED = 70
 _BUFFERED = not getattr(sys.__stdout__, "write_through", False)
 
 
-def main(channel: int, close: list[int]) -> None:
-    """The whole life of a forked child (never returns): prepare, wait for the request on
+def main(channel: int, close: list[int], rehearse: Callable[[], None] | None = None) -> None:
+    """The whole life of a forked child (never returns): prepare, ``rehearse`` (a spare, while
+    it waits: see :func:`vrc.controller.server.warm.rehearse`), wait for the request on
     ``channel``, become its process, run it, report and exit. ``close``: the server's fds."""
     status = EXIT_SETUP_FAILED
     try:
         try:
             prepare(close)
+            if rehearse is not None:
+                with contextlib.suppress(Exception):  # only a head start: the run does it all
+                    rehearse()
             got = receive(channel)
             if got is None:  # retired unused (the server stopped or closed the channel)
                 status = 0

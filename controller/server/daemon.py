@@ -85,6 +85,8 @@ class Server:
         #: called at the periodic checks until it returns (True, _) (None: nothing to
         #: refresh); (all loaded, something new loaded)
         self.refresh: Callable[[Callable[[str], None]], tuple[bool, bool]] | None = None
+        #: what a spare does while it waits, to copy ahead the pages a run writes (None)
+        self.rehearse: Callable[[], None] | None = None
         self.key = key
         self.idle_s = idle_s
         self.info = warm_info or {}
@@ -342,9 +344,10 @@ class Server:
         log(f"run {pid}: vrc {' '.join(conn.argv[:2])}")
 
     # ---- spares -------------------------------------------------------------------------
-    def _fork(self) -> tuple[int, socket.socket] | None:
+    def _fork(self, spare: bool = False) -> tuple[int, socket.socket] | None:
         """A new child, prepared and waiting for a request on its channel: (pid, the server's
-        end of the channel); None when the server has other threads."""
+        end of the channel); None when the server has other threads. A ``spare`` rehearses
+        while it waits (:attr:`rehearse`)."""
         if threading.active_count() != 1:
             return None
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -359,7 +362,7 @@ class Server:
         sys.stderr.flush()
         pid = os.fork()
         if pid == 0:  # the child: never returns
-            child.main(theirs.fileno(), own)
+            child.main(theirs.fileno(), own, self.rehearse if spare else None)
         theirs.close()
         return pid, ours
 
@@ -373,7 +376,7 @@ class Server:
                 and not self.children)
 
     def _fork_spare(self) -> None:
-        self.spare = self._fork()
+        self.spare = self._fork(spare=True)
         if self.spare is not None:
             self.spares_forked += 1
         else:
@@ -562,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
         server = Server(args.socket, args.stamp, idle_from_env(), env, info)
         if not all(info["kernels"].values()):
             server.refresh = warm.refresh_kernels
+        server.rehearse = warm.rehearse
         if not server.listen():
             log("not listening: exiting")
             return 0

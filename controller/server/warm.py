@@ -66,6 +66,17 @@ def warm_up(log: Callable[[str], None]) -> dict:
     return info
 
 
+def rehearse() -> None:
+    """In a spare child, before its request: check :data:`SIX_LINES` once more (the warm-up's
+    own check, so no new state), so that the pages a check writes — the refcounts of the
+    parser's and checker's objects, the allocator's arenas — are the spare's own copies before
+    the run needs them: in a fresh fork a 6-line `vrc check` takes ~870 copy-on-write faults
+    (~8 ms here), after this ~10."""
+    from vrc.interpreter.api import check_source
+
+    check_source(SIX_LINES, "six.pdl", frozenset())
+
+
 def _since(t: float) -> float:
     return round(time.perf_counter() - t, 3)
 
