@@ -66,6 +66,17 @@ def warm_up(log: Callable[[str], None]) -> dict:
     return info
 
 
+def rehearse() -> None:
+    """In a spare child, before its request: check :data:`SIX_LINES` once more (the warm-up's
+    own check, so no new state), so that the pages a check writes — the refcounts of the
+    parser's and checker's objects, the allocator's arenas — are the spare's own copies before
+    the run needs them: in a fresh fork a 6-line `vrc check` takes ~870 copy-on-write faults
+    (~8 ms here), after this ~10."""
+    from vrc.interpreter.api import check_source
+
+    check_source(SIX_LINES, "six.pdl", frozenset())
+
+
 def _since(t: float) -> float:
     return round(time.perf_counter() - t, 3)
 
@@ -94,11 +105,22 @@ def load_cached_kernels(log: Callable[[str], None]) -> dict[str, bool]:
     return loaded
 
 
-def refresh_kernels(log: Callable[[str], None]) -> bool:
-    """Load what has been cached since (:func:`load_cached_kernels`); True once every law's
-    kernels are loaded (or numba is absent)."""
+def refresh_kernels(log: Callable[[str], None]) -> tuple[bool, bool]:
+    """Load what has been cached since (:func:`load_cached_kernels`); (every law's kernels
+    are loaded — or numba is absent —, some were loaded by this call)."""
+    before = _loaded_count()
     loaded = load_cached_kernels(log)
-    return all(loaded.values())
+    return all(loaded.values()), _loaded_count() != before
+
+
+def _loaded_count() -> int:
+    """How many entry kernels (over all laws) have machine code in this process."""
+    from vrc.controller import kernel_tier
+    from vrc.drives import kernel
+
+    if not kernel.AVAILABLE:
+        return 0
+    return sum(bool(d.overloads) for law in laws() for d in kernel_tier.entry_kernels(law))
 
 
 def _load(dispatcher, log: Callable[[str], None]) -> bool:
