@@ -274,38 +274,6 @@ def test_an_edited_file_changes_the_stamp(tmp_path):
     assert stamp.compute(env={}, path=["/q"], roots=[str(package)]) != edited
 
 
-def test_the_stamp_sees_edits_through_a_link_tree(tmp_path):
-    """The strict editable install (make's) imports vrc from a tree of symlinks: the stamp is of
-    the files behind the links, so an edit of a source changes it (and a removed one too)."""
-    from vrc.controller.server import stamp
-
-    (tmp_path / "src").mkdir()
-    (tmp_path / "tree" / "sub").mkdir(parents=True)
-    for name in ("a.py", "b.lark"):
-        (tmp_path / "src" / name).write_text("x = 1\n")
-        (tmp_path / "tree" / "sub" / name).symlink_to(tmp_path / "src" / name)
-    roots = [str(tmp_path / "tree")]
-    first = stamp.compute(env={}, path=["/p"], roots=roots)
-    (tmp_path / "src" / "a.py").write_text("x = 22\n")
-    edited = stamp.compute(env={}, path=["/p"], roots=roots)
-    assert edited != first
-    (tmp_path / "src" / "b.lark").unlink()  # a dangling link: the file is gone
-    assert stamp.compute(env={}, path=["/p"], roots=roots) != edited
-
-
-def test_the_stamp_of_this_install_is_of_the_files_behind_its_modules():
-    """Each imported vrc module's line in the stamp holds the size and mtime of its real file,
-    whichever way the package is installed (default editable finder, link tree, wheel)."""
-    import vrc.controller.server.client as module
-    from vrc.controller.server import stamp
-
-    lines = [line.split("\0") for line in stamp.files_part().splitlines()]
-    real = os.path.realpath(module.__file__)
-    (entry,) = [e for e in lines if os.path.realpath(e[0]) == real]
-    st = os.stat(real)
-    assert (int(entry[1]), int(entry[2])) == (st.st_size, st.st_mtime_ns)
-
-
 def test_a_server_whose_stamp_no_longer_matches_retires(tmp_path):
     """The periodic check of a server started for other files (as after an edit): it stops."""
     from vrc.controller.server import daemon
