@@ -387,7 +387,9 @@ class ControlUnit:
 
             first = kernel_tier.compile_first(self.law.value, realtime=self.options.realtime)
             self._kernel_choice = None if first or not kernel.AVAILABLE else False
-            if self._kernel_choice is False:
+            # VRC_KERNELS=python chose the Python path itself: nothing compiles, nothing to say
+            chosen = kernel_tier.mode_from_env() is kernel_tier.KernelMode.PYTHON
+            if self._kernel_choice is False and not chosen:
                 print("vrc: the compiled kernels are not in numba's cache yet: this run's drives"
                       " and control law run on their Python reference path (the same results),"
                       " and a background process compiles them for the next runs",

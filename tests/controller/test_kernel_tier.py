@@ -125,3 +125,18 @@ def test_a_run_on_an_empty_cache_runs_in_python_and_compiles_in_the_background(t
     assert "Python" in done.stderr and "background" in done.stderr
     assert "ENDED" in done.stdout
     assert [p.name for p in locks] == ["vrc-compiling-decentralized.lock"]
+
+
+def test_a_run_told_to_stay_in_python_says_nothing_of_a_compiler(tmp_path):
+    """VRC_KERNELS=python on an empty cache: the Python path, no background compiler, and no
+    message that one compiles (it used to say so)."""
+    program = tmp_path / "short.pdl"
+    program.write_text("PROGRAM short\nBEGIN\n  DELAY 20\nEND short\n")
+    cache = tmp_path / "cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "VRC_KERNELS": "python"}
+    done = subprocess.run([str(Path(sys.executable).with_name("vrc")), "run", str(program)],
+                          env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "ENDED" in done.stdout
+    assert "background" not in done.stderr and "compile" not in done.stderr
+    assert not list(cache.rglob("vrc-compiling-*.lock"))
