@@ -113,6 +113,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _main(argv)
 
 
+#: the options whose value is optional (``nargs="?"``) and a TCP port when given
+_PORT_OPTIONS = ("--view",)
+
+
+def _view_before_a_path(argv: list[str]) -> list[str]:
+    """``vrc run --view PROGRAM.pdl``: the view on its default port, then the program.
+    argparse would take the path for the port (``nargs="?"``), so such an option moves to the
+    end, where it takes its default. A token with a dot or a slash is never a port; anything
+    else (``--view abc``) is still parsed as a port and refused as one."""
+    if "--" in argv:
+        return argv
+    kept, moved = [], []
+    for i, token in enumerate(argv):
+        following = argv[i + 1] if i + 1 < len(argv) else ""
+        if (token in _PORT_OPTIONS and not following.startswith("-")
+                and ("." in following or "/" in following)):
+            moved.append(token)
+        else:
+            kept.append(token)
+    return kept + moved
+
+
 def _main(argv: Sequence[str]) -> int:
     """The command of ``argv``, in this process."""
     from vrc.controller.errors import ControllerError, ProgramError
@@ -123,7 +145,7 @@ def _main(argv: Sequence[str]) -> int:
     first = argv[0] if argv else None
     modules = _load_commands((first,) if first in COMMANDS else COMMANDS)
     parser = build_parser(modules)
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_view_before_a_path(argv))
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
