@@ -223,6 +223,11 @@ MIN_BLOCK_CYCLES = 2
 #: --fidelity ideal: the most cycles a program spinning in a busy loop is looked ahead at once
 #: (each a tick: 10 s at 100 Hz; its condition is evaluated at each, ~1 µs)
 IDEAL_AHEAD = 1000
+#: s: a cycle starting this close before the next interpolation tick's time runs that tick (the
+#: float sums of the tick clock and of the cycle clock differ by rounding); one rule for the
+#: cycle that runs the tick (:meth:`ControlUnit._begin_cycle`) and for the ticks a block
+#: predicts and skips (:func:`_due_ticks`), which must find the same cycles
+TICK_DUE_TOL_S = 1e-12
 
 
 class ControlUnit:
@@ -620,7 +625,7 @@ class ControlUnit:
         t = self.time
         if self._injections:
             self._inject(t)
-        if t + 1e-12 >= self._next_tick:
+        if t + TICK_DUE_TOL_S >= self._next_tick:
             self._next_tick += self._tick_s
             self._interpolation_tick(t)
 
@@ -1163,14 +1168,14 @@ def _due_ticks(starts: list[float], next_tick: float, tick_s: float
                ) -> tuple[list[float], float]:
     """The interpolation ticks due at the cycles starting at ``starts`` (s, ascending), at most
     one per cycle as :meth:`ControlUnit._begin_cycle` finds them (a cycle whose start is within
-    1e-12 s of the next tick or past it), with the next tick due at ``next_tick`` (s) and one
-    every ``tick_s`` (s): their times and the next tick due after them."""
+    :data:`TICK_DUE_TOL_S` of the next tick or past it), with the next tick due at ``next_tick``
+    (s) and one every ``tick_s`` (s): their times and the next tick due after them."""
     times = []
     k = 0
     while True:  # tick by tick: the same float sums as cycle by cycle (they decide them)
-        # the first cycle at whose start the next tick is due (t + 1e-12 >= next tick)
-        k = max(bisect.bisect_left(starts, next_tick - 1e-12, k) - 1, k)
-        while k < len(starts) and not starts[k] + 1e-12 >= next_tick:
+        # the first cycle at whose start the next tick is due (t + tolerance >= next tick)
+        k = max(bisect.bisect_left(starts, next_tick - TICK_DUE_TOL_S, k) - 1, k)
+        while k < len(starts) and not starts[k] + TICK_DUE_TOL_S >= next_tick:
             k += 1  # (from one cycle before: the cycle's own test decides, not rounding)
         if k == len(starts):
             return times, next_tick
