@@ -197,23 +197,31 @@ def _browser_quiet(timeout_s: float = 30.0) -> float:
     return time.perf_counter() - t0
 
 
-def _env_count(name: str, default: int) -> int:
-    """The positive integer of environment variable ``name`` (``default`` when unset)."""
+def _env_value(name: str, parse, default, what: str):
+    """``parse`` of environment variable ``name`` (``default`` when unset or empty); a value
+    it refuses is said by name (``what`` it should be), not raised as a traceback."""
     value = os.environ.get(name, "").strip()
+    if not value:
+        return default
     try:
-        return max(1, int(value)) if value else default
+        return parse(value)
     except ValueError:
-        raise SystemExit(f"vrc bench view: {name}={value!r}: not an integer") from None
+        raise SystemExit(f"vrc bench view: {name}={value!r}: not {what}") from None
+
+
+def _count(text: str) -> int:
+    """A count from its text (at least 1)."""
+    return max(1, int(text))
 
 
 def _cycles() -> int:
     """Pack cycles per paired run: ``VRC_BENCH_VIEW_CYCLES`` or :data:`CYCLES`."""
-    return _env_count("VRC_BENCH_VIEW_CYCLES", CYCLES)
+    return _env_value("VRC_BENCH_VIEW_CYCLES", _count, CYCLES, "an integer")
 
 
 def _fps() -> float | None:
-    value = os.environ.get("VRC_BENCH_VIEW_FPS")
-    return float(value) if value else None
+    """The view's frame rate: ``VRC_BENCH_VIEW_FPS`` (None: the view's own default)."""
+    return _env_value("VRC_BENCH_VIEW_FPS", float, None, "a number")
 
 
 def _run_once(program: Path, mode: str, browser) -> dict:
@@ -414,8 +422,8 @@ def _log_run(k: int, repeats: int, mode: str, r: dict) -> None:
 
 def run(quick: bool = False) -> BenchReport:
     """Measure; ``quick`` does one repeat."""
-    repeats = 1 if quick else _env_count("VRC_BENCH_VIEW_REPEATS", 5)
-    _cycles()  # a bad VRC_BENCH_VIEW_CYCLES is said before the browser starts
+    repeats = 1 if quick else _env_value("VRC_BENCH_VIEW_REPEATS", _count, 5, "an integer")
+    _cycles(), _fps()  # a bad value is said before the browser starts
     program = _programs() / "pack.pdl"
     pw, browser = _browser()
     modes = MODES if browser is not None else ("none", "closed")
