@@ -301,18 +301,10 @@ def _while_invariant(cond, gbody, plain, counters, spin):
             if n < 1:
                 n = 1
             if counters is None or not counters(fr, n):
-                i = 0
-                try:
-                    for i in range(n):  # noqa: B007 - i is the iterations done, for an error
-                        plain(fr)
-                except BaseException:
-                    rt.slice_left -= i  # the iterations completed before the failing one
-                    raise
+                _plain_times(fr, plain, n)
             rt.slice_left -= n
-            if spin is None:
-                yield _SLICE_YIELD
-                continue
-            run.spin = (spin, fr, len(run.stack))
+            if spin is not None:  # parked while it yields (no other loop of the run is)
+                run.spin = (spin, fr, len(run.stack))
             yield _SLICE_YIELD
             run.spin = None
 
@@ -344,22 +336,27 @@ def _repeat_invariant(cond, gbody, plain, counters, spin):
                 return
             rest = n - 1
             if rest and (counters is None or not counters(fr, rest)):
-                i = 0
-                try:
-                    for i in range(rest):  # noqa: B007 - i is the iterations done, for an error
-                        plain(fr)
-                except BaseException:
-                    rt.slice_left -= 1 + i
-                    raise
+                _plain_times(fr, plain, rest, done=1)
             rt.slice_left -= n
-            if spin is None:
-                yield _SLICE_YIELD
-                continue
-            run.spin = (spin, fr, len(run.stack))
+            if spin is not None:  # parked while it yields (no other loop of the run is)
+                run.spin = (spin, fr, len(run.stack))
             yield _SLICE_YIELD
             run.spin = None
 
     return repeat_invariant
+
+
+def _plain_times(fr, plain, n: int, done: int = 0) -> None:
+    """Run the plain body ``plain`` ``n`` times back to back. If an iteration fails, the slice
+    is charged with the iterations completed before it (and the ``done`` ones of this slice run
+    before the call), as the general form would have counted them, and the error goes on."""
+    i = 0
+    try:
+        for i in range(n):  # noqa: B007 - i is the iterations done, for an error
+            plain(fr)
+    except BaseException:
+        fr.rt.slice_left -= done + i
+        raise
 
 
 def _counters(gbody):
